@@ -1,0 +1,22 @@
+# Jupyter Book 1.x configuration. The book shows the outputs committed in the notebooks (they are executed by
+# `nbdev-test --save` when a chapter changes), so building it runs no code and needs no network.
+title: "dms: Dynamic Motion Synthesis"
+author: dms developers
+copyright: "2026"
+only_build_toc_files: true
+execute:
+  execute_notebooks: "off"
+exclude_patterns: [_build, _proc, _docs, dms, tests, tools, .venv, .pytest_cache, .hypothesis, "**/.ipynb_checkpoints", README.md]
+html:
+  use_repository_button: false
+  use_issues_button: false
+  use_edit_page_button: false
+  extra_footer: ""
+parse:
+  myst_enable_extensions: [dollarmath, amsmath, colon_fence]
+sphinx:
+  config:
+    html_show_copyright: false
+    nb_merge_streams: true
+    # Notebooks are nbdev notebooks: their `#|` directives are plain comments to Sphinx.
+    suppress_warnings: ["mystnb.unknown_mime_type"]
