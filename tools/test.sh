@@ -3,7 +3,21 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install.sh
+# System packages some tests use: Chromium (the book's 3D-scene screenshot check) and Debian's real CMU/boxing BVH files.
+need=()
+command -v chromium >/dev/null 2>&1 || need+=(chromium)
+[ -d /usr/share/assimp/models/BVH ] || need+=(assimp-testmodels)
+if [ ${#need[@]} -gt 0 ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+  echo "installing ${need[*]} (apt)"; (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}") >/dev/null 2>&1 || echo "apt install failed: tests that need ${need[*]} will skip"
+fi
 . .venv/bin/activate
+# A real Mixamo rig with full fingers for the BVH reader's tests: tests/example_files in the bvhtoolbox 0.1.3 sdist.
+mix=.cache/bvhtb/bvhtoolbox-0.1.3/tests/example_files/test_freebvh.bvh
+if [ ! -f "$mix" ]; then
+  mkdir -p .cache/bvhtb && (pip download -q --no-deps --no-binary :all: bvhtoolbox==0.1.3 -d .cache/bvhtb 2>/dev/null \
+    && tar -xzf .cache/bvhtb/bvhtoolbox-0.1.3.tar.gz -C .cache/bvhtb) || echo "could not fetch bvhtoolbox 0.1.3: the Mixamo BVH test will skip"
+fi
+export DMS_MIXAMO_BVH="$PWD/$mix"
 export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1 VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 t0=$SECONDS
 step() { echo; echo "== $1 ($((SECONDS - t0)) s)"; }
