@@ -211,13 +211,27 @@ def positions_to_rotations(positions, skeleton) -> np.ndarray:
     return L.astype(np.float32)
 
 # %% ../nbs/02a_bvh.ipynb #4a9313a8
-def write_bvh(path, motion, skeleton="smplx52", fps: float = 30.0, root_pos=None, scale: float = 1.0) -> Path:
-    "Write BVH: `motion` is positions (t, j, 3), or local rotations (t, j, 3, 3) / quats (t, j, 4) with `root_pos` (t, 3)."
+def _local_translations(P, rot, parents):
+    "Per-joint local translations (t, j, 3) that place every joint exactly at `P` under the local rotations `rot`."
+    G = np.empty(rot.shape, np.float64); G[:, 0] = rot[:, 0]
+    for j in range(1, len(parents)): G[:, j] = G[:, parents[j]] @ rot[:, j]
+    tr = np.zeros(P.shape, np.float64); tr[:, 0] = P[:, 0]
+    par = np.array(parents[1:])
+    tr[:, 1:] = np.einsum("tjba,tjb->tja", G[:, par], P[:, 1:] - P[:, par])     # G_parent^T (P_j - P_parent)
+    return tr
+
+def write_bvh(path, motion, skeleton="smplx52", fps: float = 30.0, root_pos=None, scale: float = 1.0,
+              exact: bool | None = None) -> Path:
+    """Write BVH: `motion` is positions (t, j, 3), or local rotations (t, j, 3, 3) / quats (t, j, 4) with `root_pos` (t, 3).
+    From positions, `exact=True` (the default there) also writes a translation channel on every joint, so the file
+    re-reads to the very same positions whatever the clip's bone lengths; `exact=False` writes a classic
+    rotation-only rig on the skeleton's rest offsets (positions then follow the skeleton's bone lengths)."""
     sk = get_skeleton(skeleton); path = Path(path)
     if not (isinstance(fps, (int, float, np.number)) and fps > 0): raise ValueError(f"fps must be a positive number, got {fps!r}")
     a = check_array(motion, "motion")
     if a.ndim == 3 and a.shape[1:] == (sk.num_joints, 3):
         rot, root = positions_to_rotations(a, sk), a[:, 0]
+        exact = True if exact is None else bool(exact)
     elif (a.ndim == 4 and a.shape[1:] == (sk.num_joints, 3, 3)) or (a.ndim == 3 and a.shape[1:] == (sk.num_joints, 4)):
         if root_pos is None: raise ValueError("root_pos (t, 3) is required when motion holds rotations")
         from dms.skeleton import _quat_to_matrix
@@ -229,7 +243,12 @@ def write_bvh(path, motion, skeleton="smplx52", fps: float = 30.0, root_pos=None
     if len(a) < 1: raise ValueError("motion needs at least 1 frame")
     bad = [n for n in sk.joint_names if not n or any(c.isspace() for c in n) or n in "{}"]
     if bad: raise ValueError(f"joint names must be non-empty and contain no whitespace to be written as BVH, got {bad[:3]}")
+    exact = bool(exact) and a.ndim == 3 and a.shape[-1] == 3
     eul = matrix_to_euler_zyx(rot)                                          # (t, j, 3) degrees
+    if exact:  # translations from the *written* (rounded) angles, so reading the file back reproduces `a`
+        eul = np.round(eul, 6)
+        R = axis_rotation("Z", eul[..., 0]) @ axis_rotation("Y", eul[..., 1]) @ axis_rotation("X", eul[..., 2])
+        local_t = _local_translations(a.astype(np.float64), R, sk.parents) * scale  # (t, j, 3)
     off = sk.offsets_array() * scale
     kids = {j: [c for c, p in enumerate(sk.parents) if p == j] for j in range(sk.num_joints)}
     lines, order = ["HIERARCHY"], []                                        # order: depth-first, as written
@@ -238,7 +257,7 @@ def write_bvh(path, motion, skeleton="smplx52", fps: float = 30.0, root_pos=None
         lines.append(f"{ind}{'ROOT' if j == 0 else 'JOINT'} {sk.joint_names[j]}")
         lines.append(f"{ind}{{")
         lines.append(f"{ind}\tOFFSET {off[j, 0]:.6f} {off[j, 1]:.6f} {off[j, 2]:.6f}")
-        lines.append(f"{ind}\tCHANNELS " + ("6 Xposition Yposition Zposition " if j == 0 else "3 ") + "Zrotation Yrotation Xrotation")
+        lines.append(f"{ind}\tCHANNELS " + ("6 Xposition Yposition Zposition " if j == 0 or exact else "3 ") + "Zrotation Yrotation Xrotation")
         for c in kids[j]: joint(c, depth + 1)
         if not kids[j]:
             o = off[j] * 0.5 if np.linalg.norm(off[j]) > 1e-6 else np.array([0, 0.02 * scale, 0])
@@ -246,7 +265,8 @@ def write_bvh(path, motion, skeleton="smplx52", fps: float = 30.0, root_pos=None
         lines.append(f"{ind}}}")
     joint(0, 0)
     lines += ["MOTION", f"Frames: {len(a)}", f"Frame Time: {1.0 / fps:.8f}"]
-    table = np.concatenate([root * scale, eul[:, order].reshape(len(a), -1)], 1)   # channel values in file order
+    if exact: table = np.concatenate([local_t[:, order], eul[:, order]], -1).reshape(len(a), -1)   # (t, j*6) in file order
+    else: table = np.concatenate([root * scale, eul[:, order].reshape(len(a), -1)], 1)   # channel values in file order
     with atomic_write(path, "w") as f:
         f.write("\n".join(lines) + "\n")
         np.savetxt(f, table, fmt="%.6f")

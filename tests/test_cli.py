@@ -1,0 +1,92 @@
+"The `dms` command end to end at tiny size: every generate mode, render, demo, and one-line errors."
+import json, subprocess, sys
+from pathlib import Path
+import numpy as np
+import pytest
+import torch
+
+from dms.cli import main
+from dms.pipeline import tiny_random_pipeline, DMS
+from dms.text import default_text_encoder
+
+torch.set_num_threads(1)
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    "A saved pipeline of untrained tiny parts, with the real MiniLM text encoder (so it loads by name)."
+    d = tmp_path_factory.mktemp("tiny_pipeline")
+    tiny_random_pipeline(text_encoder=default_text_encoder()).save_pretrained(d)
+    return d
+
+def run(*argv):
+    return main([str(a) for a in argv])
+
+@pytest.fixture(scope="module")
+def beat_wav(tmp_path_factory):
+    import soundfile as sf
+    from dms.audio import synth_beat_track
+    p = tmp_path_factory.mktemp("audio") / "beat.wav"
+    sf.write(p, synth_beat_track(bpm=100, seconds=2.0, sample_rate=16000), 16000)
+    return p
+
+@pytest.mark.parametrize("mode", ["text", "audio", "both", "part"])
+def test_generate_modes(ckpt, beat_wav, tmp_path, mode):
+    args = {"text": ["--text", "a person walks"], "audio": ["--audio", beat_wav],
+            "both": ["--text", "a person dances", "--audio", beat_wav],
+            "part": ["--text", "a person walks", "--part-text", "left_hand=waves the left hand"]}[mode]
+    out = tmp_path / "m.npy"
+    assert run("generate", *args, "--seconds", 1.5, "--steps", 2, "--checkpoint", ckpt, "--quiet", "--out", out) == 0
+    pos = np.load(out)
+    assert pos.shape == (45, 52, 3) and pos.dtype == np.float32 and np.isfinite(pos).all()
+
+def test_generate_timeline_is_seeded(ckpt, tmp_path):
+    tl = tmp_path / "tl.json"
+    tl.write_text(json.dumps([{"start": 0, "end": 2, "text": "walks"}, {"start": 2, "end": 3, "text": "waves", "parts": ["right_hand"]}]))
+    a, b = tmp_path / "a.npy", tmp_path / "b.npy"
+    for out in (a, b):
+        assert run("generate", "--timeline", tl, "--seconds", 3, "--steps", 2, "--seed", 7, "--checkpoint", ckpt, "--quiet", "--out", out) == 0
+    assert np.load(a).shape == (90, 52, 3)
+    assert np.array_equal(np.load(a), np.load(b))
+
+def test_bvh_and_json_outputs_reread(ckpt, tmp_path):
+    from dms.bvh import read_bvh
+    from dms.skeleton import get_skeleton
+    assert run("generate", "--text", "jumps", "--seconds", 1, "--steps", 2, "--checkpoint", ckpt, "--quiet", "--out", tmp_path / "m.npy") == 0
+    assert run("render", tmp_path / "m.npy", "--out", tmp_path / "m.bvh") == 0
+    assert run("render", tmp_path / "m.npy", "--out", tmp_path / "m.json") == 0
+    pos = np.load(tmp_path / "m.npy")
+    back = read_bvh(tmp_path / "m.bvh").positions_of(get_skeleton("smplx52").joint_names)
+    assert np.abs(back - pos).max() < 1e-3                                     # within 1 mm
+    assert np.allclose(np.array(json.loads((tmp_path / "m.json").read_text())["positions"]), pos, atol=1e-4)
+
+def test_demo_writes_four_files(ckpt, tmp_path):
+    import imageio.v3 as iio
+    out = tmp_path / "demo"
+    assert run("demo", "--out", out, "--seconds", 1, "--steps", 2, "--checkpoint", ckpt, "--quiet") == 0
+    pos = np.load(out / "demo.npy")
+    assert pos.shape == (30, 52, 3) and np.isfinite(pos).all()
+    for suffix in (".bvh", ".mp4", ".html"): assert (out / f"demo{suffix}").stat().st_size > 0
+    frames = sum(1 for _ in iio.imiter(out / "demo.mp4"))
+    assert frames == len(pos)
+
+@pytest.mark.parametrize("argv, message", [
+    (["generate", "--text", "walks", "--out", "x.obj"], "unknown format '.obj'"),
+    (["generate", "--audio", "no_such.wav", "--out", "x.npy"], "no such file"),
+    (["generate", "--text", "walks", "--seconds", "-2", "--out", "x.npy"], "seconds must be a positive number"),
+    (["generate", "--part-text", "tail=wags", "--out", "x.npy"], "unknown part 'tail'"),
+    (["generate", "--text", "walks", "--checkpoint", "no_such_dir", "--out", "x.npy"], "no saved pipeline"),
+    (["render", "missing.npy", "--out", "x.mp4"], "no such file"),
+])
+def test_bad_input_is_one_line(ckpt, tmp_path, monkeypatch, capsys, argv, message):
+    monkeypatch.chdir(tmp_path)
+    if "--checkpoint" not in argv and argv[0] == "generate": argv = argv + ["--checkpoint", str(ckpt)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not list(tmp_path.glob("*.npy")) and not list(tmp_path.glob(".*tmp*"))   # nothing half-written
+
+def test_console_script_help():
+    import shutil
+    exe = shutil.which("dms") or str(Path(sys.executable).parent / "dms")      # the installed console script
+    r = subprocess.run([exe, "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "generate" in r.stdout and "demo" in r.stdout
