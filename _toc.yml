@@ -1,4 +1,53 @@
+# The book's table of contents: every notebook in nbs/ (tests/test_project.py checks that none is missing).
 format: jb-book
 root: nbs/index
-chapters:
-  - file: nbs/00_core
+parts:
+  - caption: Foundations
+    chapters:
+      - file: nbs/00_core
+  - caption: Motion and its representation
+    chapters:
+      - file: nbs/01_skeleton
+      - file: nbs/01a_quaternion
+      - file: nbs/02_representation
+      - file: nbs/02a_bvh
+      - file: nbs/02b_motion
+  - caption: Data
+    chapters:
+      - file: nbs/03_data
+      - file: nbs/03a_deepmimic
+      - file: nbs/03b_procedural
+      - file: nbs/03c_loaders
+      - file: nbs/03d_mocap
+  - caption: Conditions
+    chapters:
+      - file: nbs/04_text
+      - file: nbs/04a_audio
+  - caption: Tokenizers
+    chapters:
+      - file: nbs/05_vqvae
+      - file: nbs/05a_global
+      - file: nbs/05b_train
+      - file: nbs/05c_checkpoint
+  - caption: The generator
+    chapters:
+      - file: nbs/06_generator
+      - file: nbs/06a_generator_training
+      - file: nbs/07_sampling
+      - file: nbs/07a_bench
+  - caption: Evaluation
+    chapters:
+      - file: nbs/08_metrics
+      - file: nbs/08a_evaluator
+      - file: nbs/08c_harness
+  - caption: Seeing motion
+    chapters:
+      - file: nbs/09_viewer
+      - file: nbs/09a_plotting
+  - caption: Using dms
+    chapters:
+      - file: nbs/10_pipeline
+      - file: nbs/10a_cli
+  - caption: Scale
+    chapters:
+      - file: nbs/11_shards
