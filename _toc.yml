@@ -44,6 +44,7 @@ parts:
     chapters:
       - file: nbs/09_viewer
       - file: nbs/09a_plotting
+      - file: nbs/09b_webscene
   - caption: Using dms
     chapters:
       - file: nbs/10_pipeline
