@@ -1,0 +1,278 @@
+"Integration, bad-input and property tests for dms.viewer and dms.plotting (headless: VTK off-screen via EGL)."
+import os, shutil, subprocess, sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from dms import viewer, plotting
+from dms.skeleton import get_skeleton
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def walker(skeleton="smplx52", frames=12, speed=1.0):
+    "Rest pose from the skeleton offsets, gliding along +z and swinging sideways, so every frame differs."
+    sk = get_skeleton(skeleton)
+    off = sk.offsets_array()
+    rest = np.zeros((sk.num_joints, 3))
+    for j, p in enumerate(sk.parents): rest[j] = off[j] + (rest[p] if p >= 0 else 0)
+    rest[:, 1] -= rest[:, 1].min()
+    t = np.arange(frames) / 30.0
+    pos = np.repeat(rest[None], frames, 0)
+    pos[..., 2] += speed * t[:, None]
+    pos[..., 0] += 0.1 * np.sin(2 * np.pi * 2 * t)[:, None] * rest[None, :, 1]
+    return pos.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def clip(): return walker("smplx52", 12)
+
+
+def test_png_is_written_and_not_blank(tmp_path, clip):
+    p = viewer.render_png(clip, tmp_path / "a.png", size=(200, 160))
+    import imageio.v3 as iio
+    img = iio.imread(p)
+    assert p.stat().st_size > 1000 and img.shape[:2] == (160, 200)
+    assert img[..., :3].std() > 5              # a uniform (blank) image has std 0
+
+
+def test_frames_change_with_the_motion(clip):
+    imgs = viewer.render_frames(clip, frames=[0, 11], size=(160, 160))
+    assert imgs.shape == (2, 160, 160, 3) and imgs.dtype == np.uint8
+    assert np.abs(imgs[0].astype(int) - imgs[1]).mean() > 0.1
+
+
+def test_mp4_has_one_frame_per_motion_frame(tmp_path, clip):
+    import imageio.v2 as iio2
+    p = viewer.render_video(clip, tmp_path / "a.mp4", size=(160, 160))
+    with iio2.get_reader(p) as r:
+        assert r.count_frames() == len(clip)
+        assert r.get_meta_data()["fps"] == pytest.approx(30.0)
+        assert r.get_data(0).shape[:2] == (160, 160)
+    assert not list(tmp_path.glob(".*partial*"))    # the temporary file was moved into place
+
+
+def test_mp4_at_other_fps_resamples_the_clock(tmp_path, clip):
+    import imageio.v2 as iio2
+    m = SimpleNamespace(positions=clip, fps=30.0, skeleton="smplx52")
+    p = viewer.render_video(m, tmp_path / "b.mp4", fps=15, size=(96, 96))
+    with iio2.get_reader(p) as r: assert r.count_frames() == 6     # 11 frames of 1/30 s = 0.367 s -> frames 0..5 at 15 fps
+    with viewer.Scene(clip, fps=15, size=(32, 32)) as sc:            # a bare array is taken to run at `fps`
+        assert sc.num_frames == len(clip) and sc.tracks[0].fps == 15.0
+
+
+def test_gif_frame_count(tmp_path, clip):
+    import imageio.v3 as iio
+    p = viewer.render_video(clip, tmp_path / "a.gif", size=(96, 96))
+    frames = iio.imread(p, index=None)
+    assert frames.shape[0] == len(clip)
+
+
+def _payload(text):
+    import json, re
+    return json.loads(re.search(r"const D = (\{.*?\});\n", text).group(1))
+
+
+def test_html_scene_is_self_contained_and_animated(tmp_path, clip):
+    p = viewer.export_html(clip, tmp_path / "a.html")
+    text = p.read_text()
+    assert 0.3e6 < len(text) < 2.5e6
+    assert "OfflineLocalView" in text and "base64Str" in text and "dms-player" in text
+    D = _payload(text)
+    assert D["n"] == len(clip) and D["fps"] == pytest.approx(30.0)
+    assert [len(part["joints"]) for part in D["tracks"][0]["parts"]] == [22, 15, 15]
+    frame = viewer.html_iframe(p)
+    assert 'class="dms-scene"' in frame.data and "srcdoc=" in frame.data
+    assert frame.data.count('"') == 10            # the page's own quotes are all escaped inside srcdoc
+
+
+def test_html_animation_is_subsampled_to_max_frames(clip):
+    D = _payload(viewer.scene_html(clip, max_frames=5))
+    assert D["n"] == 4 and D["fps"] == pytest.approx(10.0)       # stride 3 over 12 frames
+    static = viewer.scene_html(clip, animate=False, ghosts=2)
+    assert "dms-player" not in static and "OfflineLocalView" in static
+
+
+def test_motion_like_objects_and_mixed_skeletons(tmp_path):
+    a = SimpleNamespace(positions=walker("smplx52", 10), fps=30.0, skeleton="smplx52")
+    b = SimpleNamespace(positions=walker("t2m22", 5), fps=15.0, skeleton="t2m22")
+    with viewer.Scene([a, b], names=["52 joints", "22 joints"], size=(160, 120)) as sc:
+        assert sc.num_frames == 10
+        assert sc.clock[-1].tolist() == [9, 4]
+        assert [t.num_joints for t in sc.tracks] == [52, 22]
+        assert sc.image().std() > 5
+
+
+def test_real_motion_class_if_available(tmp_path, clip):
+    motion = pytest.importorskip("dms.motion")
+    import imageio.v2 as iio2
+    m = motion.Motion(positions=clip)
+    p = viewer.render_png(m, tmp_path / "m.png", size=(96, 96))
+    assert p.stat().st_size > 500
+    m.to_png(tmp_path / "n.png", frame=3, size=(64, 64)); m.to_html(tmp_path / "m.html")
+    m.to_mp4(tmp_path / "m.mp4", size=(64, 64))
+    with iio2.get_reader(tmp_path / "m.mp4") as r: assert r.count_frames() == len(clip)
+    assert "dms-player" in (tmp_path / "m.html").read_text()
+
+
+def test_follow_camera_moves(clip):
+    far = walker("smplx52", 12, speed=20.0)   # leaves a fixed frame quickly
+    with viewer.Scene(far, camera="follow", size=(96, 96)) as sc:
+        c0 = np.array(sc.plotter.camera_position[1]); sc.set_frame(11); c1 = np.array(sc.plotter.camera_position[1])
+    assert c1[2] - c0[2] > 3.0
+
+
+def test_rendered_view_is_the_camera_we_placed(clip):
+    with viewer.Scene(clip, size=(96, 96)) as sc:
+        sc.image()                                   # pyvista may reset an unset camera on the first render
+        cam = sc.plotter.renderer.GetActiveCamera()
+        d = np.subtract(cam.GetPosition(), cam.GetFocalPoint()); d /= np.linalg.norm(d)
+        want = np.array(sc.style.view_dir, float); want /= np.linalg.norm(want)
+        assert np.allclose(d, want, atol=1e-6)
+        assert cam.GetViewUp()[1] > 0.8              # y is up on screen
+        assert np.allclose(cam.GetFocalPoint(), (sc.lo + sc.hi) / 2, atol=1e-5)
+
+
+def test_mixed_skeletons_in_the_animated_page():
+    D = _payload(viewer.scene_html([walker("smplx52", 6), walker("t2m22", 6), walker("deepmimic", 6)]))
+    assert [len(t["parts"]) for t in D["tracks"]] == [3, 1, 1]      # hands only where the skeleton has them
+    assert [t["J"] for t in D["tracks"]] == [52, 22, 15]
+
+
+def test_show_falls_back_to_a_still_outside_a_kernel(clip):
+    out = viewer.show(clip, size=(96, 80))
+    assert out.format == "png" and len(out.data) > 500
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.zeros((4, 52)), r"\(T, J, 3\)"),
+    (np.zeros((4, 7, 3)), "no registered skeleton has 7 joints"),
+    (np.full((4, 52, 3), np.inf), "NaN or infinite"),
+    ([], "motions is empty"),
+])
+def test_bad_motions_are_rejected(tmp_path, bad, match):
+    with pytest.raises(ValueError, match=match): viewer.render_png(bad, tmp_path / "x.png")
+
+
+def test_bad_arguments(tmp_path, clip):
+    with pytest.raises(ValueError, match=".mp4 or .gif"): viewer.render_video(clip, tmp_path / "x.webm")
+    with pytest.raises(FileNotFoundError, match="does not exist"): viewer.render_video(clip, tmp_path / "no" / "x.mp4")
+    with pytest.raises(ValueError, match="must end in .html"): viewer.export_html(clip, tmp_path / "x.png")
+    with pytest.raises(ValueError, match="frame must be in"): viewer.render_png(clip, tmp_path / "x.png", frame=-1)
+    with pytest.raises(ValueError, match="fps must be > 0"): viewer.render_video(clip, tmp_path / "x.mp4", fps=0)
+    with pytest.raises(ValueError, match="layout must be"): viewer.render_png(clip, tmp_path / "x.png", layout="grid")
+    with pytest.raises(ValueError, match="skeleton has 22 joints"): viewer.render_png(clip, tmp_path / "x.png", skeleton="t2m22")
+    with pytest.raises(ValueError, match="names has 2 entries"): viewer.as_tracks(clip, names=["a", "b"])
+    assert not list(tmp_path.iterdir())        # nothing half-written was left behind
+
+
+@settings(max_examples=60, deadline=None)
+@given(lens=st.lists(st.integers(1, 40), min_size=1, max_size=4), rates=st.lists(st.sampled_from([10.0, 15.0, 24.0, 30.0, 60.0]), min_size=4, max_size=4),
+       out=st.one_of(st.none(), st.sampled_from([12.0, 30.0, 50.0])))
+def test_shared_clock_properties(lens, rates, out):
+    tracks = [viewer.Track(np.zeros((n, 2, 3), np.float32), (-1, 0), np.zeros(2, int), r) for n, r in zip(lens, rates)]
+    fps, idx = viewer.shared_clock(tracks, out)
+    assert idx.shape == (len(idx), len(tracks)) and (idx[0] == 0).all()
+    assert (np.diff(idx, axis=0) >= 0).all()                                  # time never runs backwards
+    assert (idx <= np.array(lens[:len(tracks)]) - 1).all() and (idx >= 0).all()
+    dur = max((n - 1) / r for n, r in zip(lens, rates))
+    assert abs((len(idx) - 1) / fps - dur) <= 1.0 / fps + 1e-9                  # lasts as long as the longest motion
+    if out is None: assert fps == max(rates[:len(tracks)])
+
+
+@settings(max_examples=30, deadline=None)
+@given(shift=st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=2, max_size=4))
+def test_side_by_side_lanes_do_not_overlap(shift):
+    base = np.random.default_rng(0).uniform(-0.5, 0.5, (3, 2, 3)).astype(np.float32)
+    tracks = [viewer.Track(base + np.array([x, 0, z], np.float32), (-1, 0), np.zeros(2, int), 30.0) for x, z in shift]
+    off = viewer.lane_offsets(tracks, "side", gap=0.3)
+    spans = sorted((float((t.positions[..., 0] + o[0]).min()), float((t.positions[..., 0] + o[0]).max())) for t, o in zip(tracks, off))
+    assert all(b[0] - a[1] >= 0.3 - 1e-4 for a, b in zip(spans, spans[1:]))
+
+
+# ---- plotting ------------------------------------------------------------------------------------------------------
+
+def test_plotting_helpers_draw_what_they_are_given():
+    hist = {"step": [0, 10, 20], "loss": [3.0, 2.0, 1.0], "note": ["a", "b", "c"]}
+    fig = plotting.plot_history(hist)
+    assert [l.get_label() for l in fig.axes[0].lines] == ["loss"]             # the string column is skipped
+    assert fig.axes[0].get_yscale() == "log"
+    fig = plotting.plot_codebook_usage(np.arange(8) % 4, 16)
+    assert "4/16 codes used" in fig.axes[0].get_title()
+    fig = plotting.plot_attention(np.random.default_rng(0).random((10, 6, 6)), max_heads=5)
+    assert sum(len(a.images) for a in fig.axes) == 5
+    fig = plotting.plot_frames_strip(walker("smplx52", 8), n=3, view="side")
+    assert len(fig.axes[0].lines) == 3 * 51
+
+
+def test_plotting_accepts_torch_and_rejects_bad_input():
+    torch = pytest.importorskip("torch")
+    fig = plotting.plot_similarity(torch.eye(3))
+    assert fig.axes[0].images[0].get_array().shape == (3, 3)
+    with pytest.raises(ValueError, match="sim must have 2 dimensions"): plotting.plot_similarity(np.zeros(3))
+    with pytest.raises(ValueError, match="history is empty"): plotting.plot_history([])
+    with pytest.raises(ValueError, match="smooth must be"): plotting.plot_history({"loss": [1.0]}, smooth=1.0)
+
+
+# ---- the book check ------------------------------------------------------------------------------------------------
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def _page(dirpath: Path, name: str, body: str) -> Path:
+    p = dirpath / name
+    p.write_text(f"<!doctype html><html><head><title>{name}</title></head><body><h1>Chapter</h1>{'<p>text</p>' * 40}{body}</body></html>")
+    return p
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (apt-get install -y chromium)")
+def test_check_book_passes_on_a_real_scene_and_fails_on_a_blank_one(tmp_path, clip):
+    good, bad, none, still, broken = (tmp_path / n for n in ("good", "bad", "none", "still", "broken"))
+    for d in (good, bad, none, still, broken): d.mkdir()
+    page = viewer.scene_html(clip)
+    _page(good, "scene.html", viewer.html_iframe(page).data)
+    _page(still, "scene.html", viewer.html_iframe(viewer.scene_html(clip, animate=False, ghosts=2)).data)
+    _page(broken, "scene.html", viewer.html_iframe(page.replace('"npts": ', '"npts": 1')).data)   # player cannot match
+    _page(bad, "scene.html", viewer.html_iframe("<html><body style='background:#fff'></body></html>").data)
+    _page(none, "index.html", '<p>no scene</p><pre>&lt;iframe class="dms-scene" srcdoc=...&gt;</pre>')   # code, not a scene
+    run = lambda d: subprocess.run([sys.executable, str(ROOT / "tools" / "check_book.py"), str(d), "--shot", str(d / "shot.png")],
+                                   capture_output=True, text=True, timeout=180)
+    r = run(good); assert r.returncode == 0, r.stdout + r.stderr
+    assert "animation change" in r.stdout
+    assert (good / "shot.png").stat().st_size > 1000
+    r = run(still); assert r.returncode == 0, r.stdout + r.stderr
+    r = run(broken); assert r.returncode == 1 and "did not move" in r.stdout, r.stdout + r.stderr
+    r = run(bad); assert r.returncode == 1, r.stdout + r.stderr
+    assert "blank" in r.stdout + r.stderr
+    r = run(none); assert r.returncode == 1 and "no page" in r.stdout + r.stderr
+
+
+def test_plotting_reads_the_real_history_and_layout_types():
+    train = pytest.importorskip("dms.train")
+    rep = pytest.importorskip("dms.representation")
+    h = train.History([{"step": 0, "loss": 2.0}, {"step": 1, "loss": 1.0}, {"step": 1, "val_loss": 1.5}])
+    fig = plotting.plot_history(h)
+    assert sorted(l.get_label() for l in fig.axes[0].lines) == ["loss", "val_loss"]
+    lay = rep.FeatureLayout("smplx52", "gpvc")
+    sl = plotting.layout_slices(lay)
+    assert max(s.stop for s in sl.values()) == lay.dim
+    fig = plotting.plot_feature_layout(lay)
+    assert len(fig.axes[0].patches) == len(sl)
+
+
+@pytest.mark.skipif(not os.environ.get("DMS_LIVE_TESTS"), reason="starts a Jupyter kernel and a trame server (~30 s); set DMS_LIVE_TESTS=1")
+def test_show_in_a_live_kernel_returns_the_trame_widget_with_controls():
+    nbformat, nbclient = pytest.importorskip("nbformat"), pytest.importorskip("nbclient")
+    src = (f"import sys; sys.path.insert(0, {str(ROOT / 'tests')!r})\n"
+           "from test_viewer import walker\nfrom dms import viewer\n"
+           "w = viewer.show(walker('smplx52', 12), size=(320, 240))\n"
+           "w.children[1].children[1].value = 5\n"
+           "print(type(w).__name__, type(w.children[0]).__name__, w.children[1].children[1].max)\nw")
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(src)])
+    nbclient.NotebookClient(nb, timeout=180, kernel_name="python3").execute()
+    outs = nb.cells[0].outputs
+    assert any(o.get("text", "").startswith("VBox Widget 11") for o in outs), outs
+    assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in outs)
