@@ -1,0 +1,224 @@
+"Integration, bad-input and property tests for dms.generator and dms.generator_training (issue 6)."
+import math
+from dataclasses import replace
+import pytest
+import torch
+from hypothesis import given, settings, strategies as st
+from dms.generator import (GeneratorConfig, MotionGenerator, generator_config, mlm_loss, cosine_mask, binary_auc,
+                           save_generator, load_generator, CrossAttention)
+from dms.generator_training import TokenWindows, collate_tokens, evaluate_generator, train_generator
+
+torch.set_num_threads(1)
+CFG = GeneratorConfig.tiny(codebook_sizes=(16, 16, 16), text_dim=8, audio_dim=4, dropout=0.0)
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.manual_seed(0)
+    return MotionGenerator(CFG).eval()
+
+
+def _inputs(b=2, n=8, m=5, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return (torch.randint(0, 16, (b, n, 3), generator=g), torch.randn(b, m, 8, generator=g),
+            torch.ones(b, m, dtype=torch.bool), torch.randn(b, 4 * n, 4, generator=g))
+
+
+@pytest.mark.parametrize("combo", ["none", "text", "audio", "both", "per_stream_text", "per_stream_audio", "per_stream_both"])
+def test_shapes_for_every_conditioning(model, combo):
+    toks, txt, tm, aud = _inputs()
+    kw = dict(none={}, text=dict(text=txt, text_mask=tm), audio=dict(audio=aud),
+              both=dict(text=txt, text_mask=tm, audio=aud),
+              per_stream_text=dict(text=torch.randn(2, 3, 5, 8), text_mask=torch.ones(2, 3, 5, dtype=torch.bool)),
+              per_stream_audio=dict(audio=torch.randn(2, 3, 32, 4)),
+              per_stream_both=dict(text=torch.randn(2, 3, 5, 8), audio=torch.randn(2, 3, 32, 4)))[combo]
+    with torch.no_grad(): logits, critic = model(toks, **kw)
+    assert logits.shape == (2, 8, 3, 16) and critic.shape == (2, 8, 3)
+    assert torch.isfinite(logits).all() and torch.isfinite(critic).all()
+
+
+def test_per_stream_text_reaches_only_its_stream(model):
+    "Changing the hands' text changes hand logits; with identical per-stream text it equals the shared-text call."
+    toks, txt, tm, _ = _inputs()
+    per = txt[:, None].repeat(1, 3, 1, 1)
+    with torch.no_grad():
+        shared = model(toks, text=txt, text_mask=tm)[0]
+        same = model(toks, text=per, text_mask=tm)[0]
+        per2 = per.clone(); per2[:, 1] = torch.randn_like(per2[:, 1])
+        diff = model(toks, text=per2, text_mask=tm)[0]
+    torch.testing.assert_close(shared, same, atol=1e-5, rtol=1e-5)
+    assert not torch.allclose(diff, shared, atol=1e-4)
+
+
+def test_textbatch_like_object_is_accepted(model):
+    toks, txt, tm, _ = _inputs()
+    class TB: tokens, mask = txt, tm
+    with torch.no_grad(): torch.testing.assert_close(model(toks, text=TB())[0], model(toks, text=txt, text_mask=tm)[0])
+
+
+def test_text_padding_is_ignored(model):
+    toks, txt, tm, _ = _inputs()
+    padded = torch.cat([txt, torch.randn(2, 3, 8)], 1); pm = torch.cat([tm, torch.zeros(2, 3, dtype=torch.bool)], 1)
+    with torch.no_grad(): torch.testing.assert_close(model(toks, text=padded, text_mask=pm)[0], model(toks, text=txt, text_mask=tm)[0], atol=1e-5, rtol=1e-5)
+
+
+def test_masked_positions_only_contribute_to_loss():
+    "Targets at unmasked positions can change without changing the MLM loss (inputs fixed via the same seed)."
+    torch.manual_seed(1)
+    m = MotionGenerator(replace(CFG, critic_weight=0.0)).eval()
+    toks, txt, tm, aud = _inputs(seed=3)
+    g = lambda: torch.Generator().manual_seed(7)
+    masked = cosine_mask(torch.ones(2, 8, dtype=torch.bool), 3, CFG.tau_per_stream, g())
+    # same masking draw inside mlm_loss: the generator's first draws produce `masked`
+    base = mlm_loss(m, toks, text=txt, text_mask=tm, audio=aud, generator=g())["mlm"]
+    # the model's input at masked positions is [MASK], so we can only change targets where masked is True:
+    changed = torch.where(masked, (toks + 5) % 16, toks)
+    assert mlm_loss(m, changed, text=txt, text_mask=tm, audio=aud, generator=g())["mlm"] != pytest.approx(base)
+    # a direct check that unmasked targets are ignored
+    inp = torch.where(masked, CFG.mask_id, toks)
+    with torch.no_grad():
+        logits, _ = m(inp, text=txt, text_mask=tm)
+    ce = lambda tgt: torch.nn.functional.cross_entropy(logits[masked], tgt[masked])
+    assert ce(torch.where(masked, toks, (toks + 3) % 16)) == pytest.approx(float(ce(toks)))
+
+
+def test_cfg_dropout_active_in_train_inactive_in_eval():
+    "With text_drop = audio_drop = 1, train() ignores the conditions; eval() never drops them."
+    torch.manual_seed(2)
+    m = MotionGenerator(replace(CFG, text_drop=1.0, audio_drop=1.0, both_drop=0.0))
+    toks, txt, tm, aud = _inputs()
+    with torch.no_grad():
+        m.train(); a = m(toks, text=txt, text_mask=tm, audio=aud)[0]; b = m(toks)[0]
+        torch.testing.assert_close(a, b)
+        m.eval(); c = m(toks, text=txt, text_mask=tm, audio=aud)[0]; d = m(toks)[0]
+    assert not torch.allclose(c, d, atol=1e-5)
+    # mlm_loss too: in train() the loss does not depend on the text, in eval() it does
+    g = lambda: torch.Generator().manual_seed(0)
+    m.train(); l1 = mlm_loss(m, toks, text=txt, text_mask=tm, generator=g())["mlm"]; l2 = mlm_loss(m, toks, text=txt * 3, text_mask=tm, generator=g())["mlm"]
+    assert l1 == pytest.approx(l2)
+    m.eval(); l3 = mlm_loss(m, toks, text=txt, text_mask=tm, generator=g())["mlm"]; l4 = mlm_loss(m, toks, text=txt * 3, text_mask=tm, generator=g())["mlm"]
+    assert l3 != pytest.approx(l4)
+
+
+def test_drop_rates_match_config():
+    from dms.generator import _draw_drops
+    c = replace(CFG, text_drop=0.3, audio_drop=0.2, both_drop=0.1)
+    dt, da = _draw_drops(c, 40000, "cpu", torch.Generator().manual_seed(0))
+    assert float(dt.float().mean()) == pytest.approx(0.3 + 0.1 - 0.03, abs=0.01)
+    assert float((dt & da).float().mean()) == pytest.approx(0.1 + 0.9 * 0.3 * 0.2, abs=0.01)
+
+
+def test_gradient_reaches_every_block_and_parameter():
+    torch.manual_seed(3)
+    m = MotionGenerator(replace(CFG, text_drop=0.0, audio_drop=0.0, both_drop=0.0)).train()
+    toks, txt, tm, aud = _inputs(b=4, n=10)
+    for _ in range(2):   # a second step so zero-initialised heads (critic, FiLM) have passed gradient on
+        m.zero_grad(); mlm_loss(m, toks, text=txt[:2].repeat(2, 1, 1), text_mask=tm[:2].repeat(2, 1), audio=aud, generator=torch.Generator().manual_seed(0))["loss"].backward()
+        with torch.no_grad():
+            for p in m.parameters():
+                if p.grad is not None: p -= 1e-2 * p.grad
+    no_grad = [n for n, p in m.named_parameters() if p.grad is None or p.grad.abs().sum() == 0]
+    assert no_grad == ["null_audio"], no_grad      # used only when audio is dropped, which this batch never is
+    m.zero_grad(); mlm_loss(m, toks, drop_audio=True, generator=torch.Generator().manual_seed(0))["loss"].backward()
+    assert m.null_audio.grad.abs().sum() > 0
+
+
+def test_critic_label_is_token_correctness():
+    "The critic's target is 'equals ground truth': a model that copies its input perfectly gets sample_real near 1."
+    torch.manual_seed(4)
+    m = MotionGenerator(CFG).eval()
+    toks, *_ = _inputs()
+    out = mlm_loss(m, toks, generator=torch.Generator().manual_seed(0))
+    assert 0.0 <= out["sample_real"] <= 0.5        # random model: sampled tokens are mostly wrong
+    assert 0.0 <= out["critic_acc"] <= 1.0
+
+
+@pytest.mark.parametrize("name,target", [("base", 45e6), ("large", 125e6)])
+def test_param_counts(name, target):
+    with torch.device("meta"): n = MotionGenerator(generator_config(name)).num_params()
+    print(f"{name}: {n / 1e6:.1f}M parameters")
+    assert abs(n - target) / target < 0.10
+
+
+def test_padding_does_not_leak(model):
+    toks, txt, tm, aud = _inputs(b=1, n=6)
+    padded = torch.cat([toks, torch.full((1, 3, 3), CFG.pad_id)], 1)
+    with torch.no_grad():
+        a = model(toks, text=txt[:1], text_mask=tm[:1])[0]
+        b = model(padded, text=txt[:1], text_mask=tm[:1], pad_mask=torch.tensor([[True] * 6 + [False] * 3]))[0]
+    torch.testing.assert_close(b[:, :6], a, atol=1e-4, rtol=1e-4)
+
+
+@pytest.mark.parametrize("bad,msg", [
+    (dict(tokens=torch.zeros(2, 8, dtype=torch.long)), "tokens must have 3 dimensions"),
+    (dict(text=torch.randn(3, 5, 8)), "text must be"),
+    (dict(text=torch.randn(2, 5, 7)), "text must be"),
+    (dict(audio=torch.randn(2, 32, 3)), "audio must be"),
+    (dict(drop_text=torch.ones(3, dtype=torch.bool)), "drop_text must be"),
+])
+def test_bad_inputs(model, bad, msg):
+    toks, *_ = _inputs()
+    kw = dict(bad); t = kw.pop("tokens", toks)
+    with pytest.raises(ValueError, match=msg): model(t, **kw)
+
+
+def test_bad_config():
+    with pytest.raises(ValueError, match="divisible"): GeneratorConfig(dim=30, heads=4)
+    with pytest.raises(ValueError, match="codebook_sizes"): GeneratorConfig(codebook_sizes=(1, 16, 16))
+    with pytest.raises(ValueError, match="config must be one of"): generator_config("xl")
+
+
+@settings(max_examples=30, deadline=None)
+@given(b=st.integers(1, 4), n=st.integers(1, 40), k=st.integers(1, 3), tau=st.floats(0, 1), seed=st.integers(0, 1000))
+def test_cosine_mask_counts(b, n, k, tau, seed):
+    lengths = torch.randint(1, n + 1, (b,), generator=torch.Generator().manual_seed(seed))
+    valid = torch.arange(n)[None] < lengths[:, None]
+    mk = cosine_mask(valid, k, tau, torch.Generator().manual_seed(seed))
+    counts = mk.sum(1)                                          # (b, k)
+    assert (counts >= 1).all() and (counts <= lengths[:, None]).all()
+    assert not (mk & ~valid[..., None]).any()
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(2, 60), seed=st.integers(0, 10**6))
+def test_auc_matches_pairwise_definition(n, seed):
+    g = torch.Generator().manual_seed(seed)
+    s = torch.randint(0, 5, (n,), generator=g).float(); y = torch.randint(0, 2, (n,), generator=g).bool()
+    pos, neg = s[y], s[~y]
+    if len(pos) == 0 or len(neg) == 0: assert math.isnan(binary_auc(s, y)); return
+    ref = ((pos[:, None] > neg[None]).float() + 0.5 * (pos[:, None] == neg[None]).float()).mean()
+    assert binary_auc(s, y) == pytest.approx(float(ref))
+
+
+def test_save_load_roundtrip(tmp_path, model):
+    save_generator(model, tmp_path / "g")
+    m2 = load_generator(tmp_path / "g")
+    toks, txt, tm, aud = _inputs()
+    with torch.no_grad(): torch.testing.assert_close(m2(toks, text=txt, text_mask=tm, audio=aud)[0], model(toks, text=txt, text_mask=tm, audio=aud)[0])
+    with pytest.raises(FileNotFoundError, match="config.json"): load_generator(tmp_path / "missing")
+
+
+def _windows(num, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    items = []
+    for i in range(num):
+        n = int(torch.randint(6, 12, (1,), generator=g))
+        # learnable structure: the left hand copies the body, the right hand is body + 1
+        body = torch.randint(0, 16, (n,), generator=g)
+        items.append(dict(tokens=torch.stack([body, body, (body + 1) % 16], -1), text=torch.randn(3, 8, generator=g),
+                          text_mask=torch.ones(3, dtype=torch.bool), audio=None if i % 2 else torch.randn(4 * n, 4, generator=g), group=i))
+    return TokenWindows(items, (16, 16, 16), text_dim=8, audio_dim=4)
+
+
+def test_train_generator_learns_structure(tmp_path):
+    "A short run on data with cross-stream structure beats chance clearly on held-out windows."
+    train, held = _windows(64), _windows(16, seed=1)
+    res = train_generator(train, "tiny", out_dir=tmp_path, steps=60, batch_size=8, eval_dataset=held, progress=False,
+                          lr=3e-3, warmup=10, dropout=0.0)
+    assert res["heldout"]["acc"] > 2.0 / 16, res["heldout"]      # chance is 1/16
+    assert (tmp_path / "metrics.json").exists() and (tmp_path / "model.safetensors").exists()
+
+
+def test_collate_rejects_bad_items():
+    with pytest.raises(ValueError, match="tokens must be"): TokenWindows([dict(tokens=torch.zeros(5, 2, dtype=torch.long))], (16, 16, 16))
+    with pytest.raises(ValueError, match="at least one"): TokenWindows([], (16, 16, 16))

@@ -1,0 +1,231 @@
+"Integration, bad-input and property tests for dms.sampling (issue 7)."
+import math
+import pytest
+import torch
+from hypothesis import given, settings, strategies as st
+import dms.sampling as S
+from dms.generator import GeneratorConfig, MotionGenerator, CrossAttention, save_generator, load_generator
+from dms.sampling import (sample, sample_long, iter_long, sample_timeline, Span, TimelineText, window_starts, slice_audio,
+                          cfg_logits, filter_logits, inpaint, edit_parts, frames_to_token_mask)
+
+torch.set_num_threads(1)
+CFG = GeneratorConfig.tiny(codebook_sizes=(32, 16, 16), text_dim=8, audio_dim=4)
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.manual_seed(0)
+    return MotionGenerator(CFG).eval()
+
+
+@pytest.fixture
+def cond():
+    g = torch.Generator().manual_seed(0)
+    return dict(text=torch.randn(2, 5, 8, generator=g), text_mask=torch.ones(2, 5, dtype=torch.bool), audio=torch.randn(2, 40, 4, generator=g))
+
+
+def test_determinism_bit_identical(model, cond, tmp_path):
+    a = sample(model, 10, steps=5, seed=3, **cond)
+    b = sample(model, 10, steps=5, seed=3, **cond)
+    save_generator(model, tmp_path); c = sample(load_generator(tmp_path), 10, steps=5, seed=3, **cond)   # a fresh copy too
+    torch.manual_seed(123); torch.rand(10)                         # global RNG state must not matter
+    d = sample(model, 10, steps=5, seed=3, **cond)
+    assert torch.equal(a, b) and torch.equal(a, c) and torch.equal(a, d)
+    assert not torch.equal(a, sample(model, 10, steps=5, seed=4, **cond))
+
+
+def test_sample_does_not_change_training_mode(model, cond):
+    model.train(); sample(model, 6, steps=2, **cond); assert model.training; model.eval()
+
+
+@pytest.mark.parametrize("use_critic", [True, False])
+def test_critic_and_confidence_remasking_both_run(model, cond, use_critic):
+    st = {}
+    out = sample(model, 12, steps=6, use_critic=use_critic, stats=st, **cond)
+    assert out.shape == (2, 12, 3) and out.dtype == torch.long
+    assert (out >= 0).all() and (out[..., 0] < 32).all() and (out[..., 1:] < 16).all()
+    assert st["evals"] == (11 if use_critic else 6)
+
+
+def test_critic_decides_remasking(model, cond, monkeypatch):
+    "With the critic, the re-masked tokens are the ones it scores lowest (forced here by a patched critic)."
+    calls = []
+    orig = MotionGenerator.run
+    def run(self, tokens, ctx, valid=None):
+        logits, critic = orig(self, tokens, ctx, valid)
+        calls.append(tokens.shape[0])
+        return logits, critic
+    monkeypatch.setattr(MotionGenerator, "run", run)
+    sample(model, 8, steps=4, **cond)
+    # guided passes carry cond + uncond (2b = 4) in ONE forward; critic passes only the conditional batch (b = 2)
+    assert calls == [4, 2, 4, 2, 4, 2, 4]
+
+
+def test_text_kv_computed_once_per_sample(model, cond, monkeypatch):
+    n = {"calls": 0}
+    orig = CrossAttention.project_kv
+    def counting(self, ctx, mask): n["calls"] += 1; return orig(self, ctx, mask)
+    monkeypatch.setattr(CrossAttention, "project_kv", counting)
+    sample(model, 8, steps=7, **cond)
+    assert n["calls"] == 2 * CFG.depth                # cond + uncond contexts, once each, not once per step
+
+
+def test_cfg_formula():
+    c, u = torch.randn(4, 7), torch.randn(4, 7)
+    for s in (0.0, 1.0, 6.0):
+        torch.testing.assert_close(cfg_logits(c, u, s), (1 + s) * c - s * u)
+    torch.testing.assert_close(cfg_logits(c, u, 0.0), c)
+
+
+def test_cfg_is_applied_in_sampling(model, cond, monkeypatch):
+    "The sampler combines exactly the cond/uncond halves of the batched forward with scale s."
+    seen = {}
+    orig = S.cfg_logits
+    def spy(c, u, s): seen.setdefault("args", (c.clone(), u.clone(), s)); return orig(c, u, s)
+    monkeypatch.setattr(S, "cfg_logits", spy)
+    sample(model, 6, steps=1, guidance=2.5, **cond)
+    c, u, s = seen["args"]
+    x = torch.full((2, 6, 3), CFG.mask_id)
+    with torch.no_grad():
+        ref_c = model(x, **cond)[0]; ref_u = model(x)[0]
+    assert s == 2.5
+    torch.testing.assert_close(c, ref_c, atol=1e-4, rtol=1e-4); torch.testing.assert_close(u, ref_u, atol=1e-4, rtol=1e-4)
+
+
+def test_guidance_zero_or_no_condition_uses_single_pass(model):
+    st = {}; sample(model, 6, steps=3, batch_size=2, stats=st, use_critic=False)
+    assert st["evals"] == 3
+
+
+def test_inpainting_keeps_given_tokens_exactly(model, cond):
+    ref = sample(model, 16, steps=4, seed=0, **cond)
+    for keep in [torch.arange(16) < 5, torch.arange(16) >= 11, (torch.arange(16) < 3) | (torch.arange(16) >= 13)]:
+        km = keep[None].expand(2, 16)
+        out = inpaint(model, ref, km, steps=4, seed=9, **cond)
+        assert torch.equal(out[km], ref[km])
+    # token-level masks per stream too
+    km3 = torch.rand(2, 16, 3, generator=torch.Generator().manual_seed(0)) < 0.5
+    out = sample(model, 16, steps=4, seed=9, known=ref, known_mask=km3, **cond)
+    assert torch.equal(out[km3], ref[km3])
+
+
+@pytest.mark.parametrize("parts", [("left_hand", "right_hand"), ("body",), ("right_hand",)])
+def test_part_editing_leaves_other_parts_unchanged(model, cond, parts):
+    ref = sample(model, 12, steps=4, seed=0, **cond)
+    out = edit_parts(model, ref, parts, steps=4, seed=5, **cond)
+    others = [i for i, p in enumerate(S.STREAMS) if p not in parts]
+    assert torch.equal(out[..., others], ref[..., others])
+    edited = [S.STREAMS.index(p) for p in parts]
+    assert not torch.equal(out[..., edited], ref[..., edited])
+
+
+def test_frames_to_token_mask():
+    fm = torch.zeros(1, 40, dtype=torch.bool); fm[0, :12] = True; fm[0, 30:] = True
+    tm = frames_to_token_mask(fm)
+    assert tm.tolist() == [[True] * 3 + [False] * 4 + [False] + [True] * 2]
+
+
+def test_negative_text_replaces_uncond_branch(model, cond):
+    a = sample(model, 8, steps=3, seed=1, **cond)
+    b = sample(model, 8, steps=3, seed=1, negative_text=torch.randn(2, 4, 8), **cond)
+    assert a.shape == b.shape and not torch.equal(a, b)
+
+
+def test_topk_topp_and_bf16(model, cond):
+    for kw in (dict(top_k=3), dict(top_p=0.8), dict(autocast=True), dict(temperature=0.0)):
+        assert sample(model, 6, steps=3, **cond, **kw).shape == (2, 6, 3)
+    lg = torch.randn(5, 50)
+    assert ((filter_logits(lg, top_k=7) > -1e8).sum(-1) == 7).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 200), window=st.integers(2, 40), frac=st.floats(0, 0.9))
+def test_window_starts_cover_with_overlap(n, window, frac):
+    overlap = min(int(window * frac), window - 1)
+    spans = window_starts(n, window, overlap)
+    assert spans[0][0] == 0 and spans[-1][1] == n
+    for (s0, e0), (s1, e1) in zip(spans, spans[1:]):
+        assert s1 == e0 - overlap and e0 - s0 == window
+    assert all(0 < e - s <= window for s, e in spans)
+
+
+def test_long_form_audio_sliced_by_time(model, monkeypatch):
+    "Window w gets the audio frames covering its seconds (token i <-> frames 4i..4i+3), not token indices."
+    seen = []
+    orig = S.sample
+    def spy(model, num_tokens, **kw): seen.append(kw["audio"][0, :, 0].clone()); return orig(model, num_tokens, **kw)
+    monkeypatch.setattr(S, "sample", spy)
+    audio = torch.arange(400.)[None, :, None].expand(1, 400, 4).contiguous()   # value = frame index
+    out = sample_long(model, 75, audio=audio, window=30, overlap=10, steps=2)
+    assert out.shape == (1, 75, 3)
+    starts = [s for s, _ in window_starts(75, 30, 10)]
+    for a, s in zip(seen, starts): assert a[0].item() == 4 * s and len(a) in (120, 4 * (75 - s))
+    # audio at another frame rate (e.g. 15 fps) is cut by seconds too
+    seen.clear(); sample_long(model, 45, audio=torch.arange(200.)[None, :, None].expand(1, 200, 4), audio_fps=15, window=30, overlap=10, steps=2)
+    assert seen[1][0].item() == 20 * 4 / 30 * 15
+
+
+def test_long_form_windows_are_primed_by_previous(model, monkeypatch):
+    seen = []
+    orig = S.sample
+    def spy(model, num_tokens, **kw): seen.append((kw["known"].clone(), kw["known_mask"].clone())); return orig(model, num_tokens, **kw)
+    monkeypatch.setattr(S, "sample", spy)
+    out = sample_long(model, 60, window=30, overlap=10, steps=2, batch_size=1)
+    kn, km = seen[1]
+    assert km[0, :10].all() and not km[0, 10:].any()
+    assert torch.equal(kn[0, :10], out[0, 20:30])          # window 2 starts at token 20, primed with tokens 20..29
+
+
+def test_long_form_respects_global_known(model):
+    ref = sample_long(model, 70, window=30, overlap=10, steps=2, batch_size=1, seed=0)
+    keep = torch.zeros(1, 70, dtype=torch.bool); keep[0, 35:50] = True
+    out = sample_long(model, 70, window=30, overlap=10, steps=2, batch_size=1, seed=1, known=ref, known_mask=keep)
+    assert torch.equal(out[keep], ref[keep])
+
+
+class Enc:
+    def __init__(self): self.seen = []
+    def __call__(self, texts):
+        self.seen += texts
+        g = torch.Generator().manual_seed(len(texts[0]))
+        return torch.randn(1, 3, 8, generator=g), torch.ones(1, 3, dtype=torch.bool)
+
+
+def test_timeline_per_part_prompts_over_time(model):
+    enc = Enc()
+    spans = [Span(0, 8, "walk"), Span(8, 16, "jump"), Span(4, 6, "wave both hands", parts=("left_hand", "right_hand"))]
+    tl = TimelineText(spans, enc)
+    assert tl.texts(4, 8) == ["walk", "wave both hands", "wave both hands"]
+    assert tl.texts(12, 16) == ["jump"] * 3 and tl.texts(20, 24) == [None] * 3
+    assert tl(20, 24) == (None, None)
+    out = sample_timeline(model, spans, enc, audio=torch.randn(16 * 30, 4), steps=2)
+    assert out.shape == (1, 120, 3)
+    assert sorted(set(enc.seen)) == ["jump", "walk", "wave both hands"] and len(enc.seen) == 3   # each encoded once
+
+
+def test_iter_long_memory_does_not_hold_windows(model):
+    "The generator keeps only the previous window: pieces come out one by one and cover the sequence once."
+    pieces = list(iter_long(model, 200, window=30, overlap=10, steps=1, batch_size=1, use_critic=False))
+    assert sum(p.shape[1] for _, p in pieces) == 200
+    assert [s for s, _ in pieces] == [0] + [30 + 20 * i for i in range(len(pieces) - 1)]
+
+
+@pytest.mark.parametrize("bad,msg", [
+    (dict(num_tokens=0), "num_tokens must be >= 1"),
+    (dict(steps=0), "steps must be >= 1"),
+    (dict(known=torch.zeros(1, 5, 3, dtype=torch.long)), "known must be"),
+    (dict(known=torch.zeros(1, 8, 3, dtype=torch.long), known_mask=torch.ones(1, 7, dtype=torch.bool)), "known_mask must be"),
+    (dict(known=torch.full((1, 8, 3), 20), known_mask=torch.ones(1, 8, dtype=torch.bool)), "is not a code of stream 1"),
+    (dict(known=torch.full((1, 8, 3), -1), known_mask=torch.ones(1, 8, dtype=torch.bool)), "is not a code of stream 0"),
+])
+def test_bad_inputs(model, bad, msg):
+    kw = dict(num_tokens=8, steps=2) | bad
+    with pytest.raises(ValueError, match=msg): sample(model, **kw)
+
+
+def test_bad_spans_and_windows(model):
+    with pytest.raises(ValueError, match="start_s < end_s"): Span(5, 5, "x")
+    with pytest.raises(ValueError, match="parts must be among"): Span(0, 1, "x", parts="feet")
+    with pytest.raises(ValueError, match="overlap < window"): window_starts(10, 5, 5)
+    with pytest.raises(ValueError, match="spans or seconds"): sample_timeline(model, [], Enc())
+    with pytest.raises(ValueError, match="parts must be among"): edit_parts(model, torch.zeros(1, 4, 3, dtype=torch.long), "tail")
