@@ -16,7 +16,7 @@ from .sampling import sample
 
 # %% auto #0
 __all__ = ['PROMPTS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops', 'matmul_gflops', 'bench_sampling',
-           'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform', 'main']
+           'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform', 'bench_representation', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -222,7 +222,42 @@ def _add_longform(sub):
     p.add_argument("--random-tiny", action="store_true", help="a random tiny pipeline instead (checks the mechanics only)")
     p.set_defaults(func=lambda a: bench_longform(a.seconds, a.change_every, a.bpm, a.steps, a.pretrained, random_tiny=a.random_tiny))
 
-BENCHMARKS = [_add_sampling, _add_longform]   # append a function(subparsers) to add a benchmark
+def bench_representation(frames: int = 10_000, codes: str = "gpvc", repeats: int = 3) -> dict:
+    "Milliseconds (best of `repeats`) for `motion_features` and `features_to_positions` on `frames` frames of smplx52."
+    from dms.representation import motion_features, features_to_positions, synthetic_walk
+    P = synthetic_walk(frames + 1, "smplx52", fps=30.0)                                  # (frames + 1, 52, 3)
+    fwd, inv = [], []
+    for _ in range(repeats):
+        t = time.perf_counter(); f = motion_features(P, codes); fwd.append(time.perf_counter() - t)
+        t = time.perf_counter(); features_to_positions(f, codes); inv.append(time.perf_counter() - t)
+    return dict(bench="representation", frames=frames, codes=codes, features_ms=round(1e3 * min(fwd), 1),
+                positions_ms=round(1e3 * min(inv), 1))
+
+def _add_representation(sub):
+    p = sub.add_parser("representation", help="whole-body features and their inverse for N frames (ms)",
+                       description="Time positions -> features (motion_features) and features -> positions "
+                       "(features_to_positions) for --frames frames of the smplx52 skeleton; best of --repeats.")
+    p.add_argument("--frames", type=int, default=10_000, help="frames of motion")
+    p.add_argument("--codes", default="gpvc", help="feature letter codes (gpvc, gprvc, ...)")
+    p.add_argument("--repeats", type=int, default=3, help="timed runs (the best is reported)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.set_defaults(func=lambda a: bench_representation(a.frames, a.codes, a.repeats))
+
+def _add_shards(sub):
+    p = sub.add_parser("shards", help="build and stream a synthetic memory-mapped dataset: peak RSS and windows/s",
+                       description="Write --clips synthetic clips (317-d features, 35-d audio, 3 token streams) into "
+                       "memory-mapped shards with dms.shards, then stream --batches batches of 120-frame windows. "
+                       "Needs about 105 KB of disk per clip (10.5 GB for 100,000).")
+    p.add_argument("--clips", type=int, default=100_000, help="number of synthetic clips")
+    p.add_argument("--batches", type=int, default=500, help="batches of 64 windows to stream")
+    p.add_argument("--root", default=None, help="folder for the shards (default: a temporary folder, removed after)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    def run(a):
+        from dms.shards import bench_shards
+        return bench_shards(a.clips, root=a.root, n_batches=a.batches)
+    p.set_defaults(func=run)
+
+BENCHMARKS = [_add_sampling, _add_longform, _add_representation, _add_shards]   # append a function(subparsers) to add a benchmark
 
 def main(argv=None) -> dict:
     "Entry point of `python -m dms.bench`."

@@ -104,7 +104,14 @@ def cmd_render(args):
     if not src.exists(): raise FileNotFoundError(f"{str(src)!r}: no such file")
     from dms.motion import Motion
     if src.suffix.lower() == ".npy": motion = Motion.from_npy(src, fps=args.fps)
-    elif src.suffix.lower() == ".bvh": motion = Motion.from_bvh(src)
+    elif src.suffix.lower() == ".bvh":
+        from dms.bvh import read_bvh
+        from dms.skeleton import get_skeleton
+        bvh, names = read_bvh(src), get_skeleton("smplx52").joint_names
+        missing = [n for n in names if n not in bvh.joint_names]
+        if missing: raise ValueError(f"{str(src)!r}: not a smplx52 BVH (as dms writes): missing joints {missing[:4]}...; "
+                                     "retarget other rigs with dms.data first")
+        motion = Motion(bvh.positions_of(names), fps=bvh.fps)
     else: raise ValueError(f"{str(src)!r}: cannot read {src.suffix!r} files; expected .npy (frames, 52, 3) or .bvh")
     write_motion(motion, args.out)
     print(f"wrote {args.out}")
@@ -189,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
                               "dms train generator --tokenizer m/tokenizer --out m/generator; dms train evaluator --out m/evaluator")
     t.add_argument("part", choices=TRAINABLE, help="which model to train")
     t.add_argument("--config", default="tiny", help="tiny (CPU, minutes), base/paper or large, or a JSON config file (default tiny)")
-    t.add_argument("--data", default="bundled", help="bundled (DeepMimic + procedural), humanml3d:DIR, motionx:DIR, aistpp:DIR or beat:DIR (default bundled)")
+    t.add_argument("--data", default="bundled", help="bundled (DeepMimic + 40 procedural clips; bundled:N for N), humanml3d:DIR, motionx:DIR, aistpp:DIR or beat:DIR (default bundled)")
     t.add_argument("--out", required=True, metavar="DIR", help="folder for checkpoints and the final model")
     t.add_argument("--steps", type=int, default=None, help="optimizer steps (default: the config's)")
     t.add_argument("--tokenizer", metavar="DIR", default=None, help="tokenizer used to make generator tokens (default: the bundled one)")
