@@ -39,6 +39,7 @@ parts:
     chapters:
       - file: nbs/08_metrics
       - file: nbs/08a_evaluator
+      - file: nbs/08b_ablations
       - file: nbs/08c_harness
   - caption: Seeing motion
     chapters:
