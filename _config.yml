@@ -19,4 +19,5 @@ sphinx:
     html_show_copyright: false
     nb_merge_streams: true
     # Notebooks are nbdev notebooks: their `#|` directives are plain comments to Sphinx.
-    suppress_warnings: ["mystnb.unknown_mime_type"]
+    # IPython's `!command` lines in non-executed cells are not Python; Pygments then falls back to plain text.
+    suppress_warnings: ["mystnb.unknown_mime_type", "misc.highlighting_failure"]
