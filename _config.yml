@@ -6,7 +6,7 @@ copyright: "2026"
 only_build_toc_files: true
 execute:
   execute_notebooks: "off"
-exclude_patterns: [_build, _proc, _docs, dms, tests, tools, .venv, .pytest_cache, .hypothesis, "**/.ipynb_checkpoints", README.md]
+exclude_patterns: [_build, _proc, _docs, dms, tests, tools, .venv, .cache, .pytest_cache, .hypothesis, demo, demo_out, runs, "**/.ipynb_checkpoints", README.md]
 html:
   use_repository_button: false
   use_issues_button: false
