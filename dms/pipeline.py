@@ -22,9 +22,9 @@ from .sampling import sample, sample_long, sample_timeline, Span, STREAMS
 log = get_logger("pipeline")
 
 # %% auto #0
-__all__ = ['log', 'PRETRAINED_DIR', 'PARTS_DIRS', 'pretrained_dir', 'check_fit', 'DMS', 'align_xz', 'tiny_random_pipeline',
-           'load_dataset', 'train_part', 'describe_pretrained', 'evaluate_pipeline', 'assemble_pretrained',
-           'model_card']
+__all__ = ['log', 'PRETRAINED_DIR', 'PARTS_DIRS', 'pretrained_dir', 'check_fit', 'DMS', 'chunked_features', 'in_chunks',
+           'align_xz', 'tiny_random_pipeline', 'load_dataset', 'train_part', 'describe_pretrained', 'evaluate_pipeline',
+           'assemble_pretrained', 'model_card']
 
 # %% ../nbs/10_pipeline.ipynb #42b4e450
 def _package_dir() -> Path:
@@ -152,11 +152,27 @@ def _text_context(self, text=None, part_text=None):
     if not isinstance(text, str): raise ValueError(f"text must be a string, got {type(text).__name__}")
     return self._encode_texts([text])
 
+def chunked_features(features: AudioFeatures, wave, sample_rate: int, num_frames: int, chunk_s: float = 30.0,
+                     context_s: float = 4.0):
+    "`features.features_with_mask` computed over `chunk_s`-second pieces (with `context_s` of audio on each side), so memory stays flat for long audio."
+    n, fps, sr = len(wave), features.fps, int(sample_rate)
+    if n <= (chunk_s + 2 * context_s) * sr: return features.features_with_mask(wave, sr, num_frames)
+    total = min(int(num_frames), 1 + int(n * fps / sr))                                # frames the audio covers
+    step, ctx, pieces = int(chunk_s * fps), int(context_s * fps), []
+    for f0 in range(0, total, step):
+        f1, c0 = min(f0 + step, total), max(0, f0 - ctx)
+        s0, s1 = int(round(c0 * sr / fps)), min(n, int(round((f1 + ctx) * sr / fps)))
+        piece = features(wave[s0:s1], sr)[f0 - c0: f1 - c0]                               # frames on the global grid
+        pieces.append(np.pad(piece, ((0, (f1 - f0) - len(piece)), (0, 0))))
+    feats = np.concatenate(pieces, 0)
+    out = np.zeros((int(num_frames), feats.shape[1]), np.float32); out[:len(feats)] = feats
+    return out, np.arange(int(num_frames)) < len(feats)
+
 def _audio_context(self, audio, num_frames: int, sample_rate=None, needed: int | None = None):
     "Audio -> features (1, num_frames, d) on the pipeline's device (or None); warn if it covers fewer than `needed` frames."
     if audio is None: return None
     wave, sr = _read_audio(audio, sample_rate)
-    feats, valid = self.audio_features.features_with_mask(wave, sr, num_frames)
+    feats, valid = chunked_features(self.audio_features, wave, sr, num_frames)
     natural = len(wave) / sr
     if natural > num_frames / self.fps + 0.5: log.info(f"audio is {natural:.1f} s long; using its first {num_frames / self.fps:.1f} s")
     if valid.sum() < (needed or num_frames): warnings.warn(f"audio covers {valid.sum() / self.fps:.1f} s of {(needed or num_frames) / self.fps:.1f} s; the rest is generated without audio")
@@ -165,13 +181,25 @@ def _audio_context(self, audio, num_frames: int, sample_rate=None, needed: int |
 DMS._encode_texts, DMS._text_context, DMS._audio_context = _encode_texts, _text_context, _audio_context
 
 # %% ../nbs/10_pipeline.ipynb #81ad2c83
+def in_chunks(fn, x: torch.Tensor, chunk: int, context: int, scale: int = 1) -> torch.Tensor:
+    "`fn(x)` along axis 1 in pieces of `chunk` steps, each seen with `context` steps on both sides; `fn` maps L -> scale * L."
+    T = x.shape[1]
+    if T <= chunk + 2 * context: return fn(x)
+    out = []
+    for t0 in range(0, T, chunk):
+        t1 = min(t0 + chunk, T); c0, c1 = max(0, t0 - context), min(T, t1 + context)
+        out.append(fn(x[:, c0:c1])[:, (t0 - c0) * scale:(t1 - c0) * scale])
+    return torch.cat(out, 1)
+
 @torch.inference_mode()
 def _decode_features(self, tokens) -> np.ndarray:
     "Tokens (n, 3) or (1, n, 3) -> raw features (4n, D) with the predicted root velocity."
     tokens = torch.as_tensor(tokens, device=self.device)
     if tokens.ndim == 2: tokens = tokens[None]
-    feats = self.tokenizer.decode(tokens)                                           # (1, 4n, D), root xz = 0
-    feats = self.global_predictor.fill_root(feats)
+    # Both networks run over 20 s pieces with context, so memory does not grow with the length of the motion.
+    f = self.frames_per_token
+    feats = in_chunks(self.tokenizer.decode, tokens, 150, 16, scale=f)             # (1, 4n, D), root xz = 0
+    feats = in_chunks(self.global_predictor.fill_root, feats, 150 * f, 16 * f)
     return feats[0].float().cpu().numpy()
 
 def _to_motion(self, features: np.ndarray, num_frames: int, conditions: dict) -> Motion:
