@@ -297,8 +297,8 @@ def load_evaluator(path, text_encoder=None, device=None) -> Evaluator:
 # %% ../nbs/08a_evaluator.ipynb #ec1fcb8a
 def pretrained_dir() -> Path:
     "Folder of the bundled evaluator weights (`dms/pretrained/evaluator`)."
-    from importlib.resources import files
-    return Path(str(files("dms"))) / "pretrained" / "evaluator"
+    from dms.core import pretrained_path
+    return pretrained_path("evaluator")
 
 def default_evaluator(device=None, text_encoder=None) -> Evaluator:
     "The bundled tiny evaluator (MiniLM text backbone, trained on `bundled_clips`)."

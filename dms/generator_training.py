@@ -169,7 +169,8 @@ def train_generator(token_dataset: TokenWindows, config="tiny", out_dir=None, st
     return metrics
 
 # %% ../nbs/06a_generator_training.ipynb #d630b83f
-PRETRAINED_GENERATOR = Path(__file__).resolve().parent / "pretrained" / "generator" if "__file__" in globals() else Path("../dms/pretrained/generator").resolve()
+from .core import pretrained_path
+PRETRAINED_GENERATOR = pretrained_path("generator")
 
 def plot_generator_metrics(metrics: dict, ax=None):
     "Loss curves (mlm, critic) and train vs held-out masked-token accuracy from a `metrics.json` dict."

@@ -212,7 +212,8 @@ def train_global(dataset, config="tiny", out_dir=None, steps: int = 1000, seed: 
 
 # %% ../nbs/05a_global.ipynb #a80b12c7
 from pathlib import Path
-PRETRAINED = Path(__file__).resolve().parent / "pretrained" if "__file__" in globals() else Path("../dms/pretrained").resolve()
+from .core import pretrained_path
+PRETRAINED = pretrained_path()   # the bundled models (dms/pretrained)
 
 def load_global(folder=None, device=None) -> GlobalMotionPredictor:
     "A saved `GlobalMotionPredictor` (default: the bundled tiny one in `dms/pretrained/global`)."

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, asdict
 from pathlib import Path
 import numpy as np
 import torch
-from .core import get_logger, pick_device, module_device, check_array
+from .core import get_logger, pick_device, module_device, check_array, pretrained_path
 from .motion import Motion
 from .representation import motion_features, features_to_positions
 from .text import TextEncoder, default_text_encoder, load_text_encoder
@@ -27,11 +27,7 @@ __all__ = ['log', 'PRETRAINED_DIR', 'PARTS_DIRS', 'pretrained_dir', 'check_fit',
            'assemble_pretrained', 'model_card']
 
 # %% ../nbs/10_pipeline.ipynb #42b4e450
-def _package_dir() -> Path:
-    import dms
-    return Path(dms.__file__).resolve().parent
-
-PRETRAINED_DIR = _package_dir() / "pretrained"
+PRETRAINED_DIR = pretrained_path()
 PARTS_DIRS = ("tokenizer", "global", "generator")
 
 def pretrained_dir(path=None) -> Path:

@@ -568,7 +568,8 @@ def train_tokenizer(dataset, config="tiny", out_dir=None, steps: int = 1000, see
     return metrics
 
 # %% ../nbs/05_vqvae.ipynb #5040d103
-PRETRAINED = Path(__file__).resolve().parent / "pretrained" if "__file__" in globals() else Path("../dms/pretrained").resolve()
+from .core import pretrained_path
+PRETRAINED = pretrained_path()   # the bundled models (dms/pretrained)
 
 def load_tokenizer(folder=None, device=None) -> WholeBodyTokenizer:
     "A saved `WholeBodyTokenizer` (default: the bundled tiny one in `dms/pretrained/tokenizer`)."
