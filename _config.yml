@@ -15,7 +15,11 @@ html:
 parse:
   myst_enable_extensions: [dollarmath, amsmath, colon_fence]
 sphinx:
+  # tools/dms_book.py: MathJax served from the book itself (offline), nbdev directives hidden in code cells
+  local_extensions:
+    dms_book: tools/
   config:
+    html_static_path: [_static]
     html_show_copyright: false
     nb_merge_streams: true
     # Notebooks are nbdev notebooks: their `#|` directives are plain comments to Sphinx.

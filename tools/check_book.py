@@ -1,7 +1,12 @@
 #!/usr/bin/env python
-"""Check that the built book shows its interactive 3D scenes (issue 9 acceptance).
+"""Check that the built book shows its interactive 3D scenes and renders its math offline.
 
-    python tools/check_book.py _build/html [--all] [--shot shot.png] [--min-std 6] [--timeout 90]
+    python tools/check_book.py _build/html [--all] [--shot shot.png] [--min-std 6] [--timeout 90] [--no-math]
+
+Math: every page holding math (`class="math` from Sphinx's math nodes) is opened in headless Chromium (offline), and
+its DOM after the page's scripts ran is read back. The page passes when every formula was typeset by MathJax (one
+rendered MathJax element per TeX source) and no raw TeX delimiter (backslash-paren, backslash-bracket,
+or a lone dollar sign, which a `$$` block glued to its paragraph leaves) is left in the page's visible text outside code listings.
 
 Finds the pages of the built book (default `_build/html`) that embed a vtk.js scene made by `dms.viewer.html_iframe`
 (`<iframe class="dms-scene" srcdoc=...>`), opens one (or every one, with `--all`) in headless Debian Chromium and takes a
@@ -91,6 +96,56 @@ def first_scene_animated(page: Path) -> bool:
     return "dms-player" in text[j:text.find('"', j)]
 
 
+MATH_MARKER = 'class="math'
+RAW_TEX = ("\\(", "\\)", "\\[", "\\]", "$")   # "$": a $$ block glued to its paragraph leaves a lone $
+
+
+def math_pages(build: Path) -> list[Path]:
+    "Built HTML pages holding Sphinx math nodes, in sorted order."
+    return [p for p in sorted(build.rglob("*.html")) if not p.name.startswith(".dms_check_")
+            and MATH_MARKER in p.read_text(encoding="utf-8", errors="replace")]
+
+
+class _VisibleText(__import__("html.parser").parser.HTMLParser):
+    "Visible text of a page outside scripts, styles and code listings; counts MathJax sources and rendered frames."
+    SKIP = {"script", "style", "pre", "code", "textarea"}
+
+    def __init__(self):
+        super().__init__(); self.depth, self.chunks, self.sources, self.rendered = 0, [], 0, 0
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "script" and (a.get("type") or "").startswith("math/tex"): self.sources += 1
+        if "MathJax" in (a.get("class") or "").split() and (a.get("id") or "").endswith("-Frame"): self.rendered += 1
+        if tag in self.SKIP: self.depth += 1
+
+    def handle_endtag(self, tag):
+        if tag in self.SKIP and self.depth: self.depth -= 1
+
+    def handle_data(self, data):
+        if not self.depth: self.chunks.append(data)
+
+
+def rendered_dom(chromium: str, page: Path, timeout: float, budget_ms: int = 20000) -> str:
+    "The DOM of `page` after its scripts ran, from headless Chromium."
+    with tempfile.TemporaryDirectory(prefix="dms_chromium_") as profile:
+        cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--virtual-time-budget={budget_ms}", "--dump-dom",
+               page.resolve().as_uri()]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    if r.returncode != 0 or "<html" not in r.stdout.lower():
+        raise RuntimeError(f"chromium failed on {page} (exit {r.returncode}): {r.stderr[-800:]}")
+    return r.stdout
+
+
+def check_math(dom: str) -> dict:
+    "Typeset and raw-delimiter statistics of a rendered page's DOM."
+    v = _VisibleText(); v.feed(dom)
+    text = "".join(v.chunks)
+    raw = {d: text.count(d) for d in RAW_TEX if d in text}
+    where = [text[max(0, text.find(d) - 30): text.find(d) + 30].replace("\n", " ") for d in raw]
+    return {"sources": v.sources, "rendered": v.rendered, "raw": raw, "context": where}
+
+
 def region(shot: Path, border: int = 4):
     import numpy as np
     from PIL import Image
@@ -118,6 +173,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-motion", action="store_true",
                     help="skip the second screenshot that checks an animated scene actually plays")
     ap.add_argument("--min-motion", type=float, default=0.05, help="minimum mean |pixel change| between frame 0 and the middle frame")
+    ap.add_argument("--no-math", action="store_true", help="skip the check that every page's math renders offline")
     a = ap.parse_args(argv)
     build = Path(a.build)
     if not build.is_dir():
@@ -125,10 +181,21 @@ def main(argv=None) -> int:
     chromium = find_chromium()
     if chromium is None:
         print("check_book: chromium not found; install Debian's chromium (apt-get install -y chromium)"); return 1
+    failures = 0
+    if not a.no_math:
+        mpages = math_pages(build)
+        if not mpages: print(f"FAIL no page under {build} holds math ({MATH_MARKER})"); failures += 1
+        for page in mpages:
+            try: st = check_math(rendered_dom(chromium, page, a.timeout))
+            except (RuntimeError, subprocess.TimeoutExpired, OSError) as e:
+                print(f"FAIL {page}: {e}"); failures += 1; continue
+            ok = st["sources"] > 0 and st["rendered"] == st["sources"] and not st["raw"]
+            failures += not ok
+            print(f"{'ok  ' if ok else 'FAIL'} {page.relative_to(build)}: {st['rendered']}/{st['sources']} formulas "
+                  f"typeset" + (f", raw TeX left: {st['raw']} near {st['context']}" if st["raw"] else ""))
     pages = scene_pages(build)
     if not pages:
         print(f"check_book: no page under {build} embeds a 3D scene ({MARKER} iframe from dms.viewer.html_iframe)"); return 1
-    failures = 0
     with tempfile.TemporaryDirectory(prefix="dms_check_") as tmp:
         for i, page in enumerate(pages if a.all else pages[:1]):
             shot = Path(a.shot) if (a.shot and i == 0) else Path(tmp) / f"shot{i}.png"
