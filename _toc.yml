@@ -9,16 +9,26 @@ parts:
     chapters:
       - file: nbs/01_skeleton
       - file: nbs/01a_quaternion
+      - file: nbs/01b_rest_pose
+      - file: nbs/01c_ik
       - file: nbs/02_representation
       - file: nbs/02a_bvh
       - file: nbs/02b_motion
+      - file: nbs/02c_gltf
+      - file: nbs/02d_clean_feet
+      - file: nbs/02c_record
   - caption: Data
     chapters:
       - file: nbs/03_data
       - file: nbs/03a_deepmimic
       - file: nbs/03b_procedural
+      - file: nbs/03c0_dataset_records
       - file: nbs/03c_loaders
       - file: nbs/03d_mocap
+      - file: nbs/03e_bundled
+      - file: nbs/03f_body_model
+      - file: nbs/03g_fixtures
+      - file: nbs/03h_smplx_params
   - caption: Conditions
     chapters:
       - file: nbs/04_text
@@ -41,6 +51,7 @@ parts:
       - file: nbs/08a_evaluator
       - file: nbs/08b_ablations
       - file: nbs/08c_harness
+      - file: nbs/08d_controls
   - caption: Seeing motion
     chapters:
       - file: nbs/09_viewer
@@ -50,6 +61,10 @@ parts:
     chapters:
       - file: nbs/10_pipeline
       - file: nbs/10a_cli
+      - file: nbs/10b_recipes
+      - file: nbs/10c_stream
+      - file: nbs/10d_your_data
   - caption: Scale
     chapters:
       - file: nbs/11_shards
+      - file: nbs/12_house

@@ -146,7 +146,8 @@ def decoding_ablation(checkpoint=None, settings=DECODING, repeats: int = 3, max_
                       val_fraction: float = 0.15, seed: int = 0, procedural: int = 0, data_seed: int = 1000,
                       generator=None, progress: bool = True) -> dict:
     "Score the pipeline at `checkpoint` under each sampler setting on the held-out bundled clips (or `procedural` fresh ones)."
-    from dms.pipeline import DMS, load_dataset, pretrained_dir
+    from dms.pipeline import DMS, pretrained_dir
+    from dms.recipes import load_dataset
     from dms.evaluator import load_evaluator
     from dms.vqvae import split_names
     pipe = DMS.from_pretrained(checkpoint)

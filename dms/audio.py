@@ -11,6 +11,7 @@ import numpy as np
 import soundfile as sf
 import soxr
 import torch
+from fastcore.basics import patch
 from .core import check_array, get_logger, atomic_write, module_device
 
 _log = get_logger("audio")
@@ -19,7 +20,7 @@ FPS = 30.0  # the motion frame rate every feature is delivered at
 # %% auto #0
 __all__ = ['FPS', 'load_audio', 'prepare_wave', 'beat_times', 'click_track', 'synth_beat_track', 'natural_frames', 'fit_frames',
            'AudioFeatures', 'LibrosaFeatures', 'resample_frames', 'EncodecFeatures', 'load_encodec', 'tiny_encodec',
-           'load_clap', 'ClapFeatures', 'tiny_clap', 'get_audio_features']
+           'load_clap', 'ClapFeatures', 'tiny_clap', 'get_audio_features', 'fit_audio_stats']
 
 # %% ../nbs/04a_audio.ipynb #c4e63129
 def _source_name(src) -> str:
@@ -146,7 +147,8 @@ def _file_key(path, settings: dict) -> str:
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     return h.hexdigest()
 
-def _from_file(self, path, num_frames: int | None = None, cache_dir=None) -> np.ndarray:
+@patch
+def from_file(self: AudioFeatures, path, num_frames: int | None = None, cache_dir=None) -> np.ndarray:
     "Features of an audio file (t, dim); cached under `cache_dir` (if given) by file hash + settings."
     if not Path(path).is_file(): raise FileNotFoundError(f"audio file {path} does not exist")
     cache = None
@@ -158,8 +160,6 @@ def _from_file(self, path, num_frames: int | None = None, cache_dir=None) -> np.
     if cache is not None:
         with atomic_write(cache) as f: np.save(f, feats)
     return fit_frames(feats, num_frames)[0]
-
-AudioFeatures.from_file = _from_file
 
 # %% ../nbs/04a_audio.ipynb #f022fc34
 @dataclass(frozen=True)
@@ -188,7 +188,9 @@ class LibrosaFeatures(AudioFeatures):
     def settings(self) -> dict: return {"name": self.name, **asdict(self)}
 
 # %% ../nbs/04a_audio.ipynb #6e8a0055
-def _librosa_compute(self, wave: np.ndarray, sample_rate: int) -> np.ndarray:
+@patch
+def compute(self: LibrosaFeatures, wave: np.ndarray, sample_rate: int) -> np.ndarray:
+    "Features (natural_frames, dim) of a mono wave: onset envelope, MFCC, chroma CENS, onset peaks, beats."
     with warnings.catch_warnings():   # short clips: CQT's low octaves warn that n_fft > signal; harmless here
         warnings.filterwarnings("ignore", message="n_fft=.* is too large", category=UserWarning)
         warnings.filterwarnings("ignore", message="Trying to estimate tuning from empty", category=UserWarning)
@@ -208,8 +210,6 @@ def _librosa_features(self, wave, sample_rate):
     onehot = np.zeros((t, 2), np.float32); onehot[peaks[peaks < t], 0] = 1; onehot[beats[beats < t], 1] = 1
     feats = [env[:, None], mfcc, chroma]
     return np.concatenate([fit_frames(f.astype(np.float32), t)[0] for f in feats] + [onehot], 1)  # (t, 35)
-
-LibrosaFeatures.compute = _librosa_compute
 
 # %% ../nbs/04a_audio.ipynb #6c167921
 def resample_frames(x: np.ndarray, src_fps: float, num_frames: int, dst_fps: float = FPS,
@@ -254,8 +254,9 @@ class EncodecFeatures(AudioFeatures):
                 "chunk_s": self.chunk_s, "context_s": self.context_s, "weights": self._fp}
 
 # %% ../nbs/04a_audio.ipynb #01f72575
+@patch
 @torch.no_grad()
-def _encodec_frames(self, y: np.ndarray) -> np.ndarray:
+def _frames(self: EncodecFeatures, y: np.ndarray) -> np.ndarray:
     "Embeddings (f, d) of a 24 kHz wave at the codec's frame rate, one chunk."
     x = torch.from_numpy(np.ascontiguousarray(y))[None, None].to(module_device(self.model))   # (b=1, 1, n)
     if self.kind == "latent": emb = self.model.encoder(x)               # (1, d, f)
@@ -264,7 +265,9 @@ def _encodec_frames(self, y: np.ndarray) -> np.ndarray:
         emb = self.model.quantizer.decode(codes[0].transpose(0, 1))     # (1, d, f): sum of codebook vectors
     return emb[0].T.float().cpu().numpy()                               # (f, d)
 
-def _encodec_compute(self, wave: np.ndarray, sample_rate: int) -> np.ndarray:
+@patch
+def compute(self: EncodecFeatures, wave: np.ndarray, sample_rate: int) -> np.ndarray:
+    "Embeddings (natural_frames, d) of a mono wave: codec frames in chunks with context, resampled to 30 fps."
     y, sr = prepare_wave(wave, sample_rate, self.sample_rate)
     hop, total = self.hop, -(-len(y) // self.hop)                       # codec frames (the last one padded)
     step, ctx = max(int(self.chunk_s * sr / hop), 1), int(np.ceil(self.context_s * sr / hop))
@@ -273,9 +276,6 @@ def _encodec_compute(self, wave: np.ndarray, sample_rate: int) -> np.ndarray:
         f1, a, b = min(f0 + step, total), max(f0 - ctx, 0), min(f0 + step + ctx, total)
         parts.append(self._frames(y[a * hop: b * hop])[f0 - a: f1 - a])
     return resample_frames(np.concatenate(parts), sr / hop, natural_frames(len(y), sr))
-
-EncodecFeatures._frames = _encodec_frames
-EncodecFeatures.compute = _encodec_compute
 
 # %% ../nbs/04a_audio.ipynb #d546a557
 def load_encodec(name_or_path: str | os.PathLike = "facebook/encodec_24khz", cache_dir=None):
@@ -368,3 +368,19 @@ def get_audio_features(name: str = "librosa", **kw) -> AudioFeatures:
         model, proc = load_clap(kw.pop("path", "laion/larger_clap_music_and_speech"))
         return ClapFeatures(model, proc.feature_extractor, **kw)
     raise ValueError(f"audio features must be 'librosa', 'encodec' or 'clap', got {name!r}")
+
+# %% ../nbs/04a_audio.ipynb #d7f8e8d3
+def fit_audio_stats(features, valid=None, min_std: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    "Per-channel (mean, std) float32 `(d,)` of a list of `(t, d)` feature arrays over their `valid` `(t,)` frames."
+    feats = [np.asarray(f, np.float64) for f in features]
+    if not feats or any(f.ndim != 2 or f.shape[1] != feats[0].shape[1] for f in feats):
+        raise ValueError(f"features must be a non-empty list of (t, d) arrays with one d, got shapes {[f.shape for f in feats]}")
+    valid = [np.ones(len(f), bool) for f in feats] if valid is None else [np.asarray(v, bool) for v in valid]
+    if len(valid) != len(feats) or any(v.shape != (len(f),) for v, f in zip(valid, feats)):
+        raise ValueError("valid must give one (t,) bool mask per feature array, matching its frames")
+    x = np.concatenate([f[v] for f, v in zip(feats, valid)])                         # (frames, d)
+    if len(x) == 0 or not np.isfinite(x).all(): raise ValueError(f"need finite valid frames to fit statistics, got {x.shape[0]}")
+    mean, std = x.mean(0), x.std(0)
+    keep = np.isin(x, (0.0, 1.0)).all(0) | (std < min_std)                           # event flags, constant channels
+    mean[keep], std[keep] = 0.0, 1.0
+    return mean.astype(np.float32), std.astype(np.float32)

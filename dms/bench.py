@@ -11,12 +11,14 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 from einops import rearrange
-from .generator import GeneratorConfig, MotionGenerator, generator_config, sinusoid, FeedForward, CrossAttention
+from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinusoid, FeedForward, CrossAttention,
+                           GENERATOR_PRESETS, PRESET_ALIASES)
 from .sampling import sample
 
 # %% auto #0
 __all__ = ['PROMPTS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops', 'matmul_gflops', 'bench_sampling',
-           'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform', 'bench_representation', 'main']
+           'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform', 'current_rss_mb', 'bench_stream',
+           'bench_representation', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -188,6 +190,37 @@ def bench_longform(seconds: float = 180.0, change_every: float = 20.0, bpm: floa
                 inside_speed_max=round(float(inside.max()), 4),
                 seams_within_range=bool(len(seam) == 0 or seam.max() <= inside.max()))
 
+# %% ../nbs/07a_bench.ipynb #9e712c79
+def current_rss_mb() -> float:
+    "Resident set size of this process now, in MiB (from /proc; 0 where it cannot be read)."
+    try: return int(open("/proc/self/statm").read().split()[1]) * 4096 / 2 ** 20
+    except (OSError, IndexError, ValueError): return 0.0
+
+def bench_stream(seconds: float = 180.0, chunk_s: float = 1.0, lookahead: float = 1.0, steps: int = 24,
+                 pretrained=None, seed: int = 0, random_tiny: bool = False, text: str = "a person dances to the music") -> dict:
+    "`DMS.stream` over a beat track fed in `chunk_s` chunks: latency from a chunk's arrival to its motion, RSS over time."
+    import numpy as np
+    from dms.pipeline import DMS, tiny_random_pipeline
+    from dms.audio import synth_beat_track
+    import dms.stream  # noqa: F401  (adds DMS.stream)
+    pipe = tiny_random_pipeline(window=30) if random_tiny else DMS.from_pretrained(pretrained)
+    sr = 16000
+    wave, step = synth_beat_track(bpm=120.0, seconds=seconds, sample_rate=sr, seed=seed), int(round(chunk_s * sr))
+    arrived = []
+    def chunks():
+        for i in range(0, len(wave), step): arrived.append(time.perf_counter()); yield wave[i:i + step]
+    lat, rss, frames, t0 = [], [], 0, time.perf_counter()
+    for piece in pipe.stream(chunks(), sr, text=text, lookahead=lookahead, steps=steps, seed=seed):
+        lat.append((time.perf_counter() - arrived[-1]) * 1e3); frames += len(piece)
+        rss.append((frames / 30.0, current_rss_mb()))
+    pct = lambda q: round(float(np.percentile(lat, q)), 1)
+    mid = [r for s, r in rss if s >= min(60.0, seconds / 3)]
+    return dict(bench="stream", seconds=seconds, chunk_s=chunk_s, lookahead=lookahead, steps=steps, pieces=len(lat),
+                motion_s=round(frames / 30.0, 2), wall_s=round(time.perf_counter() - t0, 1), latency_ms_p50=pct(50),
+                latency_ms_p95=pct(95), latency_ms_max=pct(100), rss_mb_first=round(rss[0][1], 1),
+                rss_mb_after_1min=round(mid[0], 1) if mid else None, rss_mb_last=round(rss[-1][1], 1),
+                rss_mb_max=round(max(r for _, r in rss), 1), model="random tiny" if random_tiny else str(pretrained or "bundled"))
+
 # %% ../nbs/07a_bench.ipynb #c4f4c4c3
 def _add_sampling(sub):
     p = sub.add_parser("sampling", help="masked sampler vs autoregressive KV-cached baseline (ms, evals, GFLOP/s)",
@@ -195,7 +228,7 @@ def _add_sampling(sub):
                        "(CFG + token critic) against an autoregressive KV-cached transformer of the same size. "
                        "Prints one JSON line last: config, seconds, steps, mlm_ms, mlm_evals, ar_ms, ar_evals, "
                        "mlm_gflops, matmul_gflops.")
-    p.add_argument("--config", default="tiny", choices=["tiny", "base", "large"], help="generator preset")
+    p.add_argument("--config", default="tiny", choices=[*GENERATOR_PRESETS, *PRESET_ALIASES], help="generator preset")
     p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (7.5 tokens/s)")
     p.add_argument("--steps", type=int, default=24, help="masked decoding steps")
     p.add_argument("--repeats", type=int, default=3, help="timed runs (the median is reported)")
@@ -221,6 +254,20 @@ def _add_longform(sub):
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--random-tiny", action="store_true", help="a random tiny pipeline instead (checks the mechanics only)")
     p.set_defaults(func=lambda a: bench_longform(a.seconds, a.change_every, a.bpm, a.steps, a.pretrained, random_tiny=a.random_tiny))
+
+def _add_stream(sub):
+    p = sub.add_parser("stream", help="DMS.stream over a beat track in chunks: per-chunk latency p50/p95 and RSS",
+                       description="Feed --seconds of a synthetic beat track to DMS.stream in --chunk-s chunks (as fast "
+                       "as it consumes them) and time each chunk's arrival to its motion piece. Prints one JSON line "
+                       "last: latency p50/p95/max (ms), RSS (MiB) first, after 1 min, last and max.")
+    p.add_argument("--seconds", type=float, default=180.0, help="seconds of audio")
+    p.add_argument("--chunk-s", type=float, default=1.0, help="seconds of audio per chunk")
+    p.add_argument("--lookahead", type=float, default=1.0, help="seconds of audio heard past the motion made")
+    p.add_argument("--steps", type=int, default=24, help="masked decoding steps per window")
+    p.add_argument("--pretrained", default=None, help="pipeline folder (default: the bundled dms/pretrained)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--random-tiny", action="store_true", help="a random tiny pipeline instead (checks the mechanics only)")
+    p.set_defaults(func=lambda a: bench_stream(a.seconds, a.chunk_s, a.lookahead, a.steps, a.pretrained, random_tiny=a.random_tiny))
 
 def bench_representation(frames: int = 10_000, codes: str = "gpvc", repeats: int = 3) -> dict:
     "Milliseconds (best of `repeats`) for `motion_features` and `features_to_positions` on `frames` frames of smplx52."
@@ -257,7 +304,7 @@ def _add_shards(sub):
         return bench_shards(a.clips, root=a.root, n_batches=a.batches)
     p.set_defaults(func=run)
 
-BENCHMARKS = [_add_sampling, _add_longform, _add_representation, _add_shards]   # append a function(subparsers) to add a benchmark
+BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards]   # append a function(subparsers) to add a benchmark
 
 def main(argv=None) -> dict:
     "Entry point of `python -m dms.bench`."

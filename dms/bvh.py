@@ -8,10 +8,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 import numpy as np
 from .core import atomic_write, check_array
-from .skeleton import Skeleton, get_skeleton, forward_kinematics
+from .skeleton import Skeleton, FINGERS, get_skeleton, forward_kinematics
+from .quaternion import quat_to_matrix
+from .ik import inverse_kinematics, rest_offsets, natural_rest
 
 # %% auto #0
-__all__ = ['BVHData', 'axis_rotation', 'matrix_to_euler_zyx', 'read_bvh', 'positions_to_rotations', 'write_bvh']
+__all__ = ['RIGS', 'BVHData', 'axis_rotation', 'matrix_to_euler_zyx', 'read_bvh', 'positions_to_rotations', 'Rig', 'get_rig',
+           'write_bvh']
 
 # %% ../nbs/02a_bvh.ipynb #da6c15c5
 @dataclass
@@ -173,42 +176,48 @@ def read_bvh(path, scale: float = 1.0) -> BVHData:
                    {j: (o * scale).astype(np.float32) for j, o in out["end_sites"].items()}, (trans * scale).astype(np.float32))
 
 # %% ../nbs/02a_bvh.ipynb #ff5647aa
-def _shortest_arc(u, v):
-    "(..., 3, 3) rotations taking unit vectors u onto v (a half turn about a perpendicular axis if opposite)."
-    c = (u * v).sum(-1)[..., None, None]; w = np.cross(u, v)
-    K = np.zeros(w.shape + (3,)); K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    K = K - np.swapaxes(K, -1, -2)
-    R = np.eye(3) + K + K @ K / np.maximum(1 + c, 1e-12)
-    opp = (c[..., 0, 0] < -1 + 1e-9)
-    if opp.any():
-        a = np.cross(u[opp], np.where(np.abs(u[opp][:, :1]) < 0.9, [[1., 0, 0]], [[0., 1, 0]]))
-        a /= np.linalg.norm(a, axis=-1, keepdims=True)
-        R[opp] = 2 * a[:, :, None] * a[:, None, :] - np.eye(3)
-    return R
-
 def positions_to_rotations(positions, skeleton) -> np.ndarray:
-    "Local rotations (t, j, 3, 3) that pose `skeleton`'s rest pose like `positions` (t, j, 3) (bone directions)."
-    sk = get_skeleton(skeleton); P = check_array(positions, "positions", ndim=3, shape=(None, sk.num_joints, 3)).astype(np.float64)
-    off = sk.offsets_array().astype(np.float64); T = len(P)
-    kids = [[c for c, p in enumerate(sk.parents) if p == j and np.linalg.norm(off[c]) > 1e-9] for j in range(sk.num_joints)]
-    G = np.broadcast_to(np.eye(3), (T, sk.num_joints, 3, 3)).copy(); L = G.copy()
-    for j in range(sk.num_joints):
-        if kids[j]:
-            A = off[kids[j]]                                                # (c, 3) rest
-            B = P[:, kids[j]] - P[:, j:j + 1]                               # (t, c, 3) current
-            if len(kids[j]) == 1:
-                G[:, j] = _shortest_arc(np.broadcast_to(A[0] / np.linalg.norm(A[0]), (T, 3)),
-                                        B[:, 0] / np.maximum(np.linalg.norm(B[:, 0], axis=-1, keepdims=True), 1e-12))
-            else:                                                           # Kabsch: argmin sum |R a - b|^2
-                H = np.einsum("ca,tcb->tab", A, B)
-                U, _, Vt = np.linalg.svd(H)
-                d = np.sign(np.linalg.det(np.swapaxes(Vt, -1, -2) @ np.swapaxes(U, -1, -2)))
-                D = np.broadcast_to(np.eye(3), (T, 3, 3)).copy(); D[:, 2, 2] = d
-                G[:, j] = np.swapaxes(Vt, -1, -2) @ D @ np.swapaxes(U, -1, -2)
-        elif sk.parents[j] >= 0: G[:, j] = G[:, sk.parents[j]]              # leaves: no rotation of their own
-        p = sk.parents[j]
-        L[:, j] = G[:, j] if p < 0 else np.swapaxes(G[:, p], -1, -2) @ G[:, j]
-    return L.astype(np.float32)
+    "Local rotations (t, j, 3, 3) posing `skeleton`'s registry rest offsets like `positions` (`dms.ik.inverse_kinematics`)."
+    return inverse_kinematics(positions, skeleton)
+
+# %% ../nbs/02a_bvh.ipynb #f3703320
+@dataclass(frozen=True)
+class Rig:
+    "A naming and rest-pose convention for BVH/glTF export."
+    name: str                        # 'smplx', 'mixamo', 'unreal'
+    names: dict                      # smplx52 joint name -> the rig's bone name (joints not listed keep theirs)
+    arm_angle: float | None = 0.0    # rest arms this many degrees below level (0: T-pose, 45: A-pose, None: hanging)
+    units: float = 1.0               # file units per metre (100: centimetres)
+
+    def bone(self, joint: str) -> str: return self.names.get(joint, joint)
+
+def _side_names(fmt: dict, fingers: dict) -> dict:
+    "Both sides of a rig's body and finger names from templates with {S} (side) placeholders."
+    out = {}
+    for side, S in (("left", fmt["left"]), ("right", fmt["right"])):
+        out.update({f"{side}_{k}": v.format(S=S) for k, v in fmt["body"].items()})
+        out.update({f"{side}_{f}{i}": fingers["name"].format(S=S, F=fingers[f], i=i) for f in FINGERS for i in (1, 2, 3)})
+    return out
+
+# %% ../nbs/02a_bvh.ipynb #1d9a2f2b
+_MIXAMO = dict(pelvis="Hips", spine1="Spine", spine2="Spine1", spine3="Spine2", neck="Neck", head="Head",
+    **_side_names(dict(left="Left", right="Right", body=dict(hip="{S}UpLeg", knee="{S}Leg", ankle="{S}Foot",
+    foot="{S}ToeBase", collar="{S}Shoulder", shoulder="{S}Arm", elbow="{S}ForeArm", wrist="{S}Hand")),
+    dict(name="{S}Hand{F}{i}", index="Index", middle="Middle", pinky="Pinky", ring="Ring", thumb="Thumb")))
+_UNREAL = dict(pelvis="pelvis", spine1="spine_01", spine2="spine_02", spine3="spine_03", neck="neck_01", head="head",
+    **_side_names(dict(left="l", right="r", body=dict(hip="thigh_{S}", knee="calf_{S}", ankle="foot_{S}",
+    foot="ball_{S}", collar="clavicle_{S}", shoulder="upperarm_{S}", elbow="lowerarm_{S}", wrist="hand_{S}")),
+    dict(name="{F}_0{i}_{S}", index="index", middle="middle", pinky="pinky", ring="ring", thumb="thumb")))
+RIGS = {r.name: r for r in (
+    Rig("smplx", {}, arm_angle=0.0, units=1.0),
+    Rig("mixamo", {k: "mixamorig:" + v for k, v in _MIXAMO.items()}, arm_angle=0.0, units=100.0),
+    Rig("unreal", _UNREAL, arm_angle=45.0, units=100.0))}
+
+def get_rig(rig) -> Rig:
+    "The `Rig` called `rig` ('smplx', 'mixamo', 'unreal'); a `Rig` is returned as is."
+    if isinstance(rig, Rig): return rig
+    if rig not in RIGS: raise ValueError(f"rig must be one of {sorted(RIGS)} or a Rig, got {rig!r}")
+    return RIGS[rig]
 
 # %% ../nbs/02a_bvh.ipynb #4a9313a8
 def _local_translations(P, rot, parents):
@@ -220,50 +229,61 @@ def _local_translations(P, rot, parents):
     tr[:, 1:] = np.einsum("tjba,tjb->tja", G[:, par], P[:, 1:] - P[:, par])     # G_parent^T (P_j - P_parent)
     return tr
 
-def write_bvh(path, motion, skeleton="smplx52", fps: float = 30.0, root_pos=None, scale: float = 1.0,
-              exact: bool | None = None) -> Path:
-    """Write BVH: `motion` is positions (t, j, 3), or local rotations (t, j, 3, 3) / quats (t, j, 4) with `root_pos` (t, 3).
-    From positions, `exact=True` (the default there) also writes a translation channel on every joint, so the file
-    re-reads to the very same positions whatever the clip's bone lengths; `exact=False` writes a classic
-    rotation-only rig on the skeleton's rest offsets (positions then follow the skeleton's bone lengths)."""
-    sk = get_skeleton(skeleton); path = Path(path)
-    if not (isinstance(fps, (int, float, np.number)) and fps > 0): raise ValueError(f"fps must be a positive number, got {fps!r}")
-    a = check_array(motion, "motion")
+def _solve(a, sk, root_pos, rig, exact):
+    "Rotations (t, j, 3, 3), root (t, 3), rest offsets (j, 3), exact flag from positions or rotations `a`."
     if a.ndim == 3 and a.shape[1:] == (sk.num_joints, 3):
-        rot, root = positions_to_rotations(a, sk), a[:, 0]
-        exact = True if exact is None else bool(exact)
-    elif (a.ndim == 4 and a.shape[1:] == (sk.num_joints, 3, 3)) or (a.ndim == 3 and a.shape[1:] == (sk.num_joints, 4)):
+        if exact: return positions_to_rotations(a, sk), a[:, 0], sk.offsets_array(), True
+        off = rest_offsets(a, sk, natural_rest(sk, rig.arm_angle if rig else None))
+        return inverse_kinematics(a, sk, off), a[:, 0], off, False
+    if (a.ndim == 4 and a.shape[1:] == (sk.num_joints, 3, 3)) or (a.ndim == 3 and a.shape[1:] == (sk.num_joints, 4)):
         if root_pos is None: raise ValueError("root_pos (t, 3) is required when motion holds rotations")
-        from dms.skeleton import _quat_to_matrix
-        rot = a if a.ndim == 4 else _quat_to_matrix(a)
-        root = check_array(root_pos, "root_pos", shape=(len(a), 3))
-    else:
-        raise ValueError(f"motion must be positions (t, {sk.num_joints}, 3), rotations (t, {sk.num_joints}, 3, 3) or "
-                         f"quaternions (t, {sk.num_joints}, 4) for skeleton {sk.name!r}, got shape {a.shape}")
+        rot = a if a.ndim == 4 else quat_to_matrix(a / np.linalg.norm(a, axis=-1, keepdims=True))
+        return rot, check_array(root_pos, "root_pos", shape=(len(a), 3)), sk.offsets_array(), False
+    raise ValueError(f"motion must be positions (t, {sk.num_joints}, 3), rotations (t, {sk.num_joints}, 3, 3) or "
+                     f"quaternions (t, {sk.num_joints}, 4) for skeleton {sk.name!r}, got shape {a.shape}")
+
+# %% ../nbs/02a_bvh.ipynb #144466d2
+def _hierarchy(sk, names, off, exact) -> tuple[list, list]:
+    "BVH HIERARCHY lines and the depth-first joint order they are written in."
+    kids = {j: [c for c, p in enumerate(sk.parents) if p == j] for j in range(sk.num_joints)}
+    lines, order = ["HIERARCHY"], []
+    def joint(j, depth):
+        ind = "\t" * depth; order.append(j)
+        lines.extend([f"{ind}{'ROOT' if j == 0 else 'JOINT'} {names[j]}", f"{ind}{{",
+                      f"{ind}\tOFFSET {off[j, 0]:.6f} {off[j, 1]:.6f} {off[j, 2]:.6f}",
+                      f"{ind}\tCHANNELS " + ("6 Xposition Yposition Zposition " if j == 0 or exact else "3 ") +
+                      "Zrotation Yrotation Xrotation"])
+        for c in kids[j]: joint(c, depth + 1)
+        if not kids[j]:
+            o = off[j] * 0.5 if np.linalg.norm(off[j]) > 1e-9 else np.array([0, 0.02, 0]) * np.abs(off).max()
+            lines.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}", f"{ind}\t}}"])
+        lines.append(f"{ind}}}")
+    joint(0, 0)
+    return lines, order
+
+# %% ../nbs/02a_bvh.ipynb #24b3fac2
+def write_bvh(path, motion, skeleton="smplx52", fps: float = 30.0, root_pos=None, scale: float | None = None,
+              exact: bool = False, rig=None) -> Path:
+    """Write BVH: `motion` is positions (t, j, 3), or local rotations (t, j, 3, 3) / quats (t, j, 4) with `root_pos` (t, 3).
+    From positions the default is a rotation-only rig on the clip's measured rest offsets; `exact=True` adds a
+    translation channel on every joint. `rig` ('smplx', 'mixamo', 'unreal' or a `Rig`) names the bones, sets the
+    rest pose (from positions) and the unit (`scale`, default the rig's units per metre, else 1)."""
+    sk, path = get_skeleton(skeleton), Path(path)
+    if not (isinstance(fps, (int, float, np.number)) and fps > 0): raise ValueError(f"fps must be a positive number, got {fps!r}")
+    rig = None if rig is None else get_rig(rig)
+    scale = float(scale if scale is not None else (rig.units if rig else 1.0))
+    a = check_array(motion, "motion")
+    rot, root, off, exact = _solve(a, sk, root_pos, rig, bool(exact))
     if len(a) < 1: raise ValueError("motion needs at least 1 frame")
-    bad = [n for n in sk.joint_names if not n or any(c.isspace() for c in n) or n in "{}"]
+    names = [rig.bone(n) if rig else n for n in sk.joint_names]
+    bad = [n for n in names if not n or any(c.isspace() for c in n) or n in "{}"]
     if bad: raise ValueError(f"joint names must be non-empty and contain no whitespace to be written as BVH, got {bad[:3]}")
-    exact = bool(exact) and a.ndim == 3 and a.shape[-1] == 3
-    eul = matrix_to_euler_zyx(rot)                                          # (t, j, 3) degrees
+    eul = np.unwrap(matrix_to_euler_zyx(rot), period=360.0, axis=0)                   # (t, j, 3) degrees, no 360 jumps
     if exact:  # translations from the *written* (rounded) angles, so reading the file back reproduces `a`
         eul = np.round(eul, 6)
         R = axis_rotation("Z", eul[..., 0]) @ axis_rotation("Y", eul[..., 1]) @ axis_rotation("X", eul[..., 2])
         local_t = _local_translations(a.astype(np.float64), R, sk.parents) * scale  # (t, j, 3)
-    off = sk.offsets_array() * scale
-    kids = {j: [c for c, p in enumerate(sk.parents) if p == j] for j in range(sk.num_joints)}
-    lines, order = ["HIERARCHY"], []                                        # order: depth-first, as written
-    def joint(j, depth):
-        ind = "\t" * depth; order.append(j)
-        lines.append(f"{ind}{'ROOT' if j == 0 else 'JOINT'} {sk.joint_names[j]}")
-        lines.append(f"{ind}{{")
-        lines.append(f"{ind}\tOFFSET {off[j, 0]:.6f} {off[j, 1]:.6f} {off[j, 2]:.6f}")
-        lines.append(f"{ind}\tCHANNELS " + ("6 Xposition Yposition Zposition " if j == 0 or exact else "3 ") + "Zrotation Yrotation Xrotation")
-        for c in kids[j]: joint(c, depth + 1)
-        if not kids[j]:
-            o = off[j] * 0.5 if np.linalg.norm(off[j]) > 1e-6 else np.array([0, 0.02 * scale, 0])
-            lines.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}", f"{ind}\t}}"])
-        lines.append(f"{ind}}}")
-    joint(0, 0)
+    lines, order = _hierarchy(sk, names, off * scale, exact)
     lines += ["MOTION", f"Frames: {len(a)}", f"Frame Time: {1.0 / fps:.8f}"]
     if exact: table = np.concatenate([local_t[:, order], eul[:, order]], -1).reshape(len(a), -1)   # (t, j*6) in file order
     else: table = np.concatenate([root * scale, eul[:, order].reshape(len(a), -1)], 1)   # channel values in file order

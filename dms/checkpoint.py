@@ -13,7 +13,8 @@ from .core import atomic_write, get_logger
 # %% auto #0
 __all__ = ['log', 'FORMAT', 'CheckpointError', 'config_to_dict', 'config_from_dict', 'sha256_file', 'write_manifest', 'read_json',
            'verify_dir', 'save_tensors', 'load_tensors', 'save_torch', 'load_torch', 'save_model', 'load_model',
-           'list_checkpoints', 'save_checkpoint', 'prune_checkpoints', 'latest_checkpoint', 'load_checkpoint']
+           'list_checkpoints', 'save_checkpoint', 'replace_dir', 'prune_checkpoints', 'latest_checkpoint',
+           'load_checkpoint']
 
 # %% ../nbs/05c_checkpoint.ipynb #8ddc07ea
 log = get_logger("checkpoint")
@@ -239,12 +240,12 @@ def save_checkpoint(root, step: int, model: torch.nn.Module, optimizer=None, sch
     if extra_tensors: save_tensors(tmp / "extra.safetensors", extra_tensors); names.append("extra.safetensors")
     _write_json(tmp / "trainer_state.json", {"step": int(step), **(state or {})})
     write_manifest(tmp, names, kind="train", step=int(step), model_class=_qualname(model))
-    _replace_dir(tmp, final)
+    replace_dir(tmp, final)
     prune_checkpoints(root, keep_last)
     return final
 
 # %% ../nbs/05c_checkpoint.ipynb #649a34ad
-def _replace_dir(src: Path, dst: Path):
+def replace_dir(src: Path, dst: Path):
     "Rename the folder `src` to `dst`, replacing an existing `dst` (directories cannot be `os.replace`d when non-empty)."
     if dst.exists():
         old = dst.with_name(f".old-{dst.name}-{os.getpid()}"); os.replace(dst, old)

@@ -12,7 +12,8 @@ from .core import check_array, get_logger
 
 # %% auto #0
 __all__ = ['DM_JOINTS', 'DM_PARENTS', 'DM_SCALE', 'DM_CLIPS', 'DM_CAPTIONS', 'deepmimic_dir', 'read_deepmimic', 'slerp',
-           'resample', 'loop_clip', 'dm_offsets', 'dm_forward', 'retarget_globals', 'retarget', 'deepmimic_clips']
+           'resample', 'loop_clip', 'dm_offsets', 'dm_forward', 'retarget_globals', 'pin_contacts', 'lift_toes',
+           'retarget', 'deepmimic_clips']
 
 # %% ../nbs/03a_deepmimic.ipynb #8e33dd5d
 DM_JOINTS = ("root", "chest", "neck", "right_hip", "right_knee", "right_ankle", "right_shoulder", "right_elbow",
@@ -154,7 +155,7 @@ def _power(R, frac: float) -> np.ndarray:
 def retarget_globals(P: np.ndarray, G: np.ndarray, rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     "Target local rotations (t, 52, 3, 3) and root positions (t, 3) from source globals `P`, `G` (`dm_forward`)."
     from dms.skeleton import get_skeleton
-    from dms.data import finger_rotations
+    from dms.rest_pose import finger_rotations
     sk, t = get_skeleton("smplx52"), len(P)
     Gt = np.tile(np.eye(3), (t, 52, 1, 1))  # (t, 52, 3, 3) target global rotations
     for j, (s, child, src_dir) in _RETARGET.items():
@@ -173,17 +174,56 @@ def retarget_globals(P: np.ndarray, G: np.ndarray, rest: np.ndarray) -> tuple[np
     leg_s = np.linalg.norm(dm_offsets()[[4, 5]], axis=-1).sum()
     return local, P[:, 0] * (leg_t / leg_s)
 
-# %% ../nbs/03a_deepmimic.ipynb #237eb0f5
-def retarget(clip: dict) -> np.ndarray:
-    "Global `smplx52` joint positions (t, 52, 3) float32 for a resampled DeepMimic clip, floor at y=0."
+# %% ../nbs/03a_deepmimic.ipynb #7ffe6f3f
+def pin_contacts(pos: np.ndarray, feet=(10, 11), height: float = 0.05) -> np.ndarray:
+    "Positions (t, j, 3) with the root path corrected so the lowest foot joint touching the floor does not slide."
+    # Retargeting moves the root by the source's root path scaled to our leg length, but the feet follow our
+    # limb proportions, so planted feet slide. Like the procedural generator's stance rule, each frame step in
+    # which a foot joint is within `height` of the floor at both ends moves the whole body back by that joint's
+    # horizontal slip (the lowest such joint is pinned); steps without contact keep the source's root velocity.
+    # Rigid translation per frame: bone lengths and the pose are unchanged.
+    p = np.asarray(pos, np.float64)
+    f = p[:, list(feet)]                                                  # (t, k, 3)
+    low = np.maximum(f[1:, :, 1], f[:-1, :, 1]) < p[..., 1].min() + height   # (t-1, k) in contact at both ends
+    pick = np.where(low, f[1:, :, 1], np.inf).argmin(1)                   # (t-1,) the lowest joint in contact
+    slip = (f[1:] - f[:-1])[np.arange(len(p) - 1), pick]                   # (t-1, 3)
+    slip[~low.any(1)] = 0.0; slip[:, 1] = 0.0
+    out = p.copy(); out[1:] -= np.cumsum(slip, 0)[:, None]
+    return out.astype(np.float32)
+
+# %% ../nbs/03a_deepmimic.ipynb #5e952009
+def lift_toes(local: np.ndarray, root: np.ndarray, rest: np.ndarray, clearance: float = 0.06, speed: float = 0.5,
+              fps: float = 30.0) -> np.ndarray:
+    "Local rotations (t, 52, 3, 3) with the ankles of swinging feet turned toes-up so the toes clear the floor by `clearance`."
+    # DeepMimic's feet are boxes without toes; on our body the toe joint hangs below and ahead of the ankle, so a
+    # source foot pitched down in mid-swing drags our toe along the floor (a "slide" that no root correction can
+    # remove). Where a toe moves faster than `speed` (it is swinging, not planted), the ankle turns about its
+    # lateral axis (-x lifts the toes, as in `dms.procedural._leg`) by the smallest angle that lifts the toe to
+    # `clearance` above the floor, smoothed over a few frames.
+    from scipy.ndimage import gaussian_filter1d
     from dms.skeleton import forward_kinematics
-    from dms.data import body_rest_offsets
+    pos = forward_kinematics("smplx52", local, root, offsets=rest)              # (t, 52, 3)
+    floor, out = pos[..., 1].min(), local.copy()
+    for ankle, toe in ((7, 10), (8, 11)):
+        v = pos[:, toe] - pos[:, ankle]; L = np.linalg.norm(v, axis=-1)           # (t, 3), (t,)
+        fast = np.r_[np.linalg.norm(np.diff(pos[:, toe, [0, 2]], axis=0), axis=-1) * fps, 0.0] > speed
+        need = np.arcsin(np.clip((floor + clearance - pos[:, ankle, 1]) / L, -1, 1)) - np.arcsin(np.clip(v[:, 1] / L, -1, 1))
+        delta = np.clip(gaussian_filter1d(np.where(fast, np.maximum(need, 0.0), 0.0), 1.0), 0.0, 0.9)   # (t,) radians
+        out[:, ankle] = out[:, ankle] @ Rotation.from_rotvec(-delta[:, None] * np.array([1.0, 0, 0])).as_matrix()
+    return out
+
+# %% ../nbs/03a_deepmimic.ipynb #237eb0f5
+def retarget(clip: dict, pin: bool = True) -> np.ndarray:
+    "Global `smplx52` joint positions (t, 52, 3) float32 for a resampled DeepMimic clip, floor at y=0, planted feet pinned."
+    from dms.skeleton import forward_kinematics
+    from dms.rest_pose import body_rest_offsets
     rest = body_rest_offsets()
     P, G = dm_forward(clip)
     local, root = retarget_globals(P, G, rest)
+    if pin: local = lift_toes(local, root, rest)
     pos = forward_kinematics("smplx52", local, root, offsets=rest)  # (t, 52, 3)
     pos[..., 1] -= pos[..., 1].min()  # floor at the lowest joint of the clip, as HumanML3D does
-    return pos.astype(np.float32)
+    return pin_contacts(pos) if pin else pos.astype(np.float32)
 
 # %% ../nbs/03a_deepmimic.ipynb #b2f2a360
 DM_CAPTIONS = {
@@ -232,8 +272,8 @@ def _deepmimic_positions(names: tuple, fps: float, min_seconds: float) -> tuple:
     return tuple(out)
 
 def deepmimic_clips(names=None, fps: float = 30.0, min_seconds: float = 4.5) -> list:
-    "The DeepMimic clips as `dms.data.Clip`s on `smplx52` at `fps` (wrap clips looped to `min_seconds`)."
-    from dms.data import Clip
+    "The DeepMimic clips as `dms.record.Clip`s on `smplx52` at `fps` (wrap clips looped to `min_seconds`)."
+    from dms.record import Clip
     names = DM_CLIPS if names is None else tuple(names)
     bad = [n for n in names if n not in DM_CLIPS]
     if bad: raise ValueError(f"names must be DeepMimic clips from {DM_CLIPS}, got {bad}")

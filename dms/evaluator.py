@@ -12,20 +12,27 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 from einops import repeat
+from fastcore.basics import patch
 from .core import check_array, get_logger, module_device, seed_everything
+from .representation import FeatureLayout
 
 log = get_logger("evaluator")
 
+# feature widths read from the registry: the body part and the whole body of smplx52 in gpvc features
+BODY_DIM = FeatureLayout("smplx52", "gpvc", part="body").dim
+WHOLE_DIM = FeatureLayout("smplx52", "gpvc").dim
+
 # %% auto #0
-__all__ = ['log', 'EvaluatorConfig', 'evaluator_config', 'sinusoid', 'SeqEncoder', 'MotionDecoder', 'info_nce', 'kl_gauss',
-           'Evaluator', 'body_features', 'pad_motions', 'evaluator_loss', 'clip_items', 'data_version',
-           'batch_iterator', 'fit_normalizer', 'train_evaluator', 'save_evaluator', 'load_evaluator', 'pretrained_dir',
-           'default_evaluator']
+__all__ = ['log', 'BODY_DIM', 'WHOLE_DIM', 'EvaluatorConfig', 'evaluator_config', 'sinusoid', 'SeqEncoder', 'MotionDecoder',
+           'info_nce', 'kl_gauss', 'Evaluator', 'body_features', 'pad_motions', 'evaluator_loss', 'clip_items',
+           'data_version', 'batch_iterator', 'fit_normalizer', 'train_evaluator', 'save_evaluator', 'load_evaluator',
+           'pretrained_dir', 'default_evaluator', 'default_retriever', 'text_motion_scores', 'Reranked',
+           'retriever_clips', 'train_retriever']
 
 # %% ../nbs/08a_evaluator.ipynb #91670507
 @dataclass(frozen=True)
 class EvaluatorConfig:
-    motion_dim: int = 137          # body gpvc features per frame (split_parts(features)['body'])
+    motion_dim: int = BODY_DIM     # body gpvc features per frame (the registry's body part; 137 for smplx52)
     text_dim: int = 384            # token width of the frozen text backbone (MiniLM 384, T5-large 1024)
     text_encoder: str = "minilm"   # that backbone's name for dms.text.load_text_encoder when none is passed
     dim: int = 256                 # transformer width of the encoders and the decoder
@@ -144,16 +151,16 @@ class Evaluator(nn.Module):
         return self.text_head(tokens, mask)
 
 # %% ../nbs/08a_evaluator.ipynb #61fd3f94
-def body_features(features, motion_dim: int = 137) -> np.ndarray:
-    "(t, 137) body gpvc features from (t, 317) whole-body or (t, 137) body features."
+def body_features(features, motion_dim: int = BODY_DIM) -> np.ndarray:
+    "(t, BODY_DIM) body gpvc features from (t, WHOLE_DIM) whole-body or (t, BODY_DIM) body features."
     f = check_array(features, "features", ndim=2, min_len=1).astype(np.float32, copy=False)
     if f.shape[1] == motion_dim: return f
-    if f.shape[1] == 317:
+    if f.shape[1] == WHOLE_DIM:
         from dms.representation import split_parts
         return np.asarray(split_parts(f, codes="gpvc")["body"], dtype=np.float32)
-    raise ValueError(f"features must be (t, 317) whole-body or (t, {motion_dim}) body gpvc features, got shape {f.shape}")
+    raise ValueError(f"features must be (t, {WHOLE_DIM}) whole-body or (t, {motion_dim}) body gpvc features, got shape {f.shape}")
 
-def pad_motions(motions, max_frames: int, motion_dim: int = 137, device=None):
+def pad_motions(motions, max_frames: int, motion_dim: int = BODY_DIM, device=None):
     "List of (t_i, d) arrays -> padded (b, t, motion_dim) tensor + mask (b, t); longer motions are centre-cropped."
     if isinstance(motions, np.ndarray) and motions.ndim == 2: motions = [motions]
     if len(motions) == 0: raise ValueError("motions is empty; expected at least one (t, d) feature array")
@@ -175,8 +182,9 @@ def _text_backbone(self):
                          f"was built for {self.cfg.text_dim}-d ({self.cfg.text_encoder!r})")
     return self.text_encoder
 
+@patch
 @torch.no_grad()
-def _embed_text(self, texts, batch_size: int = 64) -> np.ndarray:
+def embed_text(self: Evaluator, texts, batch_size: int = 64) -> np.ndarray:
     "L2-normalised text embeddings (n, latent_dim) of captions `texts`."
     was, dev = self.training, module_device(self); self.eval()
     tb = _text_backbone(self).encode(texts, batch_size=batch_size)
@@ -185,9 +193,10 @@ def _embed_text(self, texts, batch_size: int = 64) -> np.ndarray:
     self.train(was)
     return torch.cat(out).cpu().numpy()
 
+@patch
 @torch.no_grad()
-def _embed_motion(self, features, batch_size: int = 64) -> np.ndarray:
-    "L2-normalised motion embeddings (n, latent_dim) of a list of (t, 317) or (t, 137) feature arrays."
+def embed_motion(self: Evaluator, features, batch_size: int = 64) -> np.ndarray:
+    "L2-normalised motion embeddings (n, latent_dim) of a list of (t, WHOLE_DIM) or (t, BODY_DIM) feature arrays."
     if isinstance(features, np.ndarray) and features.ndim == 2: features = [features]
     was, dev = self.training, module_device(self); self.eval()
     out = []
@@ -196,8 +205,6 @@ def _embed_motion(self, features, batch_size: int = 64) -> np.ndarray:
         out.append(F.normalize(self.encode_motion(x, mask)[0], dim=-1))
     self.train(was)
     return torch.cat(out).cpu().numpy()
-
-Evaluator.embed_text, Evaluator.embed_motion = _embed_text, _embed_motion
 
 # %% ../nbs/08a_evaluator.ipynb #86432154
 def evaluator_loss(model: Evaluator, batch: dict) -> dict:
@@ -307,3 +314,52 @@ def default_evaluator(device=None, text_encoder=None) -> Evaluator:
         raise FileNotFoundError(f"the bundled evaluator is missing from {d}; train one with train_evaluator(bundled_clips(), "
                                 "out_dir=...) and pass it to evaluate()")
     return load_evaluator(d, text_encoder=text_encoder, device=device)
+
+def default_retriever(device=None, text_encoder=None) -> Evaluator:
+    "The bundled retriever for `Reranked` (`dms/pretrained/retriever`: trained apart from the evaluator, see below)."
+    from dms.core import pretrained_path
+    d = pretrained_path("retriever")
+    if not (d / "config.json").exists():
+        raise FileNotFoundError(f"no retriever at {d}; train one with train_retriever(bundled_clips(split='train'), out_dir=...)")
+    return load_evaluator(d, text_encoder=text_encoder, device=device)
+
+# %% ../nbs/08a_evaluator.ipynb #78a83429
+def text_motion_scores(retriever: Evaluator, text: str, motions) -> np.ndarray:
+    "(n,) cosine similarity in `retriever`'s space of `text` with each of `motions` (positions (t, 52, 3), features or Motions)."
+    from dms.representation import motion_features
+    feats = []
+    for i, m in enumerate(motions):
+        a = np.asarray(getattr(m, "positions", m), np.float32)
+        feats.append(motion_features(a, codes="gpvc") if a.ndim == 3 else a)
+    if not feats: raise ValueError("motions is empty; expected at least one candidate")
+    return retriever.embed_motion(feats) @ retriever.embed_text([text])[0]
+
+class Reranked:
+    "A pipeline that samples `n` candidates per call and returns the one `retriever` ranks closest to the text."
+    def __init__(self, pipe, retriever: Evaluator, n: int = 4):
+        if not isinstance(n, int) or n < 1: raise ValueError(f"n must be an int >= 1, got {n!r}")
+        self.pipe, self.retriever, self.n = pipe, retriever, n
+
+    def __call__(self, text=None, seed: int = 0, **kw):
+        if text is None or self.n == 1: return self.pipe(text=text, seed=seed, **kw)
+        cands = [self.pipe(text=text, seed=seed * self.n + k, **kw) for k in range(self.n)]   # (n,) candidates
+        scores = text_motion_scores(self.retriever, text, cands)
+        best = cands[int(np.argmax(scores))]
+        conds = getattr(best, "conditions", None)
+        if isinstance(conds, dict): conds.update(rerank=self.n, rerank_scores=[float(s) for s in scores])
+        return best
+
+# %% ../nbs/08a_evaluator.ipynb #5f2f1d9e
+def retriever_clips(train_clips, keep: float = 0.8, salt: str = "retriever") -> list:
+    "The subset of `train_clips` a retriever trains on: whole families kept by a salted hash (about `keep` of them)."
+    if not 0 < keep <= 1: raise ValueError(f"keep must be in (0, 1], got {keep!r}")
+    def fam(c): return getattr(c, "family", None) or str(c.name).split("~")[0]
+    def unit(f): return int(hashlib.sha256(f"{salt}:{f}".encode()).hexdigest()[:8], 16) / 16 ** 8
+    out = [c for c in train_clips if unit(fam(c)) < keep]
+    if not out: raise ValueError(f"retriever_clips kept none of {len(list(train_clips))} clips; raise keep={keep}")
+    return out
+
+def train_retriever(train_clips, config: EvaluatorConfig | None = None, out_dir=None, steps: int = 2000, seed: int = 1,
+                    keep: float = 0.8, **kw):
+    "A TMR-style retriever for `Reranked`: `train_evaluator` on `retriever_clips(train_clips, keep)` with its own seed."
+    return train_evaluator(retriever_clips(train_clips, keep), config, out_dir=out_dir, steps=steps, seed=seed, **kw)

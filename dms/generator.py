@@ -12,12 +12,13 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 from einops import rearrange, repeat
+from fastcore.basics import patch
 from .core import check_tensor, get_logger, module_device
 
 # %% auto #0
-__all__ = ['STREAMS', 'GENERATOR_PRESETS', 'GeneratorConfig', 'generator_config', 'sinusoid', 'SelfAttention', 'CrossAttention',
-           'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text', 'Context', 'MotionGenerator', 'cosine_mask',
-           'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator', 'load_generator']
+__all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'GeneratorConfig', 'generator_config', 'sinusoid', 'SelfAttention',
+           'CrossAttention', 'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text', 'Context', 'MotionGenerator',
+           'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator', 'load_generator']
 
 # %% ../nbs/06_generator.ipynb #0c8defb7
 STREAMS = ("body", "left_hand", "right_hand")  # the k = 3 token streams, in this order
@@ -62,6 +63,18 @@ class GeneratorConfig:
             raise ValueError(f"codebook_sizes must be >= 2 each, got {self.codebook_sizes}")
         object.__setattr__(self, "codebook_sizes", tuple(int(c) for c in self.codebook_sizes))
 
+    # the presets (see `generator_config`), as constructors: `GeneratorConfig.small(text_dim=1024)`
+    @classmethod
+    def tiny(cls, **kw) -> "GeneratorConfig": return generator_config("tiny", **kw)
+    @classmethod
+    def small(cls, **kw) -> "GeneratorConfig": return generator_config("small", **kw)
+    @classmethod
+    def paper(cls, **kw) -> "GeneratorConfig": return generator_config("paper", **kw)
+    @classmethod
+    def base(cls, **kw) -> "GeneratorConfig": return generator_config("base", **kw)
+    @classmethod
+    def large(cls, **kw) -> "GeneratorConfig": return generator_config("large", **kw)
+
     def to_json(self) -> str: return json.dumps(asdict(self), indent=1)
     @classmethod
     def from_dict(cls, d: dict) -> "GeneratorConfig":
@@ -71,20 +84,20 @@ class GeneratorConfig:
 # %% ../nbs/06_generator.ipynb #08373edf
 GENERATOR_PRESETS = {
     "tiny": dict(dim=64, depth=3, heads=4, ff_mult=2, tcn_dim=32, dropout=0.1, attn_dropout=0.0),
-    "base": dict(dim=512, depth=8, heads=8, ff_mult=4),
+    "small": dict(dim=128, depth=4, heads=4, ff_mult=4, tcn_dim=64, dropout=0.1, attn_dropout=0.0),
+    "paper": dict(dim=512, depth=8, heads=8, ff_mult=4),   # the paper's generator (about 45M parameters)
     "large": dict(dim=768, depth=11, heads=12, ff_mult=4),
 }
+PRESET_ALIASES = {"base": "paper"}   # older name of the paper preset, still accepted
 
 def generator_config(name: str | GeneratorConfig = "tiny", **overrides) -> GeneratorConfig:
-    "The preset `name` ('tiny', 'base', 'large') with `overrides` (e.g. `codebook_sizes`, `text_dim`)."
+    "The preset `name` ('tiny', 'small', 'paper', 'large'; 'base' = 'paper') with `overrides` (e.g. `codebook_sizes`)."
     if isinstance(name, GeneratorConfig): return replace(name, **overrides)
+    name = PRESET_ALIASES.get(name, name)
     if name not in GENERATOR_PRESETS:
-        raise ValueError(f"config must be one of {sorted(GENERATOR_PRESETS)} or a GeneratorConfig, got {name!r}")
+        raise ValueError(f"config must be one of {list(GENERATOR_PRESETS)} (or an alias {PRESET_ALIASES}) or a "
+                         f"GeneratorConfig, got {name!r}")
     return GeneratorConfig(**{**GENERATOR_PRESETS[name], **overrides})
-
-GeneratorConfig.tiny = staticmethod(lambda **kw: generator_config("tiny", **kw))
-GeneratorConfig.base = staticmethod(lambda **kw: generator_config("base", **kw))
-GeneratorConfig.large = staticmethod(lambda **kw: generator_config("large", **kw))
 
 # %% ../nbs/06_generator.ipynb #287cbb46
 def sinusoid(n: int, dim: int, device=None, dtype=torch.float32) -> torch.Tensor:
@@ -154,7 +167,21 @@ class AudioTCN(nn.Module):
             layers += [ResConv(width, 3 ** i) for i in range(depth)] + [nn.Conv1d(width, width, 4, stride=2, padding=1)]
         layers += [ResConv(width, 3 ** i) for i in range(depth)] + [nn.Conv1d(width, dim, 1)]
         self.net, self.norm = nn.Sequential(*layers), nn.LayerNorm(dim)
-    def forward(self, a): return self.norm(rearrange(self.net(rearrange(a, "B t d -> B d t")), "B d n -> B n d"))
+
+    def forward(self, a, mask=None):
+        "`a (B, t, da)`; `mask (B, t)` True = audio. Missing frames are zero before and after every layer."
+        x = rearrange(a, "B t d -> B d t")
+        if mask is None or bool(mask.all()): return self.norm(rearrange(self.net(x), "B d n -> B n d"))
+        # Zeroing after each layer makes a missing frame look like the convolutions' own zero padding, so frames
+        # past a batch item's end (or a track's end) reach no valid frame: the output on the valid frames is the
+        # output of the valid frames alone. (Inside a ResConv only the 1x1 conv follows the dilated one.)
+        m = mask[:, None].to(x.dtype)                                    # (B, 1, t)
+        x = x * m
+        for layer in self.net:
+            x = layer(x)
+            if x.shape[-1] != m.shape[-1]: m = F.max_pool1d(m, 2)        # stride 2: valid if either frame is
+            x = x * m
+        return self.norm(rearrange(x, "B d n -> B n d"))
 
 # %% ../nbs/06_generator.ipynb #db516488
 class FeedForward(nn.Sequential):
@@ -234,6 +261,9 @@ class MotionGenerator(nn.Module):
         self.emb_drop = nn.Dropout(cfg.dropout)
         self.audio_tcn = AudioTCN(cfg.audio_dim, d, cfg.tcn_dim, cfg.tcn_depth, cfg.downsample)
         self.null_audio = nn.Parameter(torch.zeros(d))                   # learned "no audio" embedding
+        # per-channel statistics of the training audio (`set_audio_stats`); identity until fitted
+        self.register_buffer("audio_mean", torch.zeros(cfg.audio_dim))
+        self.register_buffer("audio_std", torch.ones(cfg.audio_dim))
         self.blocks = nn.ModuleList([Block(cfg, film=(i % cfg.film_every == 0)) for i in range(cfg.depth)])
         self.norm = nn.LayerNorm(d)
         self.head_w = nn.Parameter(torch.randn(K, C, d) * d ** -0.5)     # logits head per stream
@@ -250,6 +280,22 @@ class MotionGenerator(nn.Module):
     def pad_id(self): return self.cfg.pad_id
     def num_params(self) -> int: return sum(p.numel() for p in self.parameters())
 
+    def set_audio_stats(self, mean, std) -> "MotionGenerator":
+        "Normalize audio input with per-channel `mean`, `std` `(audio_dim,)` (fitted on the training audio)."
+        mean, std = (torch.as_tensor(v, dtype=torch.float32).flatten() for v in (mean, std))
+        for name, v in (("mean", mean), ("std", std)):
+            if v.shape != (self.cfg.audio_dim,) or not torch.isfinite(v).all():
+                raise ValueError(f"audio {name} must be {self.cfg.audio_dim} finite values, got shape {tuple(v.shape)}")
+        if (std <= 0).any(): raise ValueError(f"audio std must be positive, got min {float(std.min())}")
+        self.audio_mean.copy_(mean); self.audio_std.copy_(std)
+        return self
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # generators saved before audio normalization carry no statistics: they load with identity ones
+        for name, fill in (("audio_mean", 0.0), ("audio_std", 1.0)):
+            state_dict.setdefault(prefix + name, torch.full((self.cfg.audio_dim,), fill))
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
 # %% ../nbs/06_generator.ipynb #5056c8c9
 def _draw_drops(cfg, b, device, generator=None):
     "Random (drop_text, drop_audio) `(b,)` bools for classifier-free guidance training."
@@ -264,8 +310,9 @@ def _check_drop(x, b, name, device):
     if x.shape != (b,): raise ValueError(f"{name} must be a bool or a (b,) = ({b},) bool tensor, got shape {tuple(x.shape)}")
     return x
 
-def _condition(self, num_tokens, batch, text=None, text_mask=None, audio=None, drop_text=None, drop_audio=None,
-               generator=None) -> Context:
+@patch
+def condition(self: MotionGenerator, num_tokens, batch, text=None, text_mask=None, audio=None, drop_text=None,
+              drop_audio=None, generator=None, audio_mask=None, pad_mask=None) -> Context:
     "Text keys/values for every block and the token-rate audio embedding, with CFG dropping applied."
     cfg, dev, K, b, n = self.cfg, module_device(self), self.cfg.num_streams, batch, num_tokens
     dt = self.tok_emb.weight.dtype     # conditions follow the model's dtype (e.g. a bfloat16 copy for CPU inference)
@@ -291,16 +338,36 @@ def _condition(self, num_tokens, batch, text=None, text_mask=None, audio=None, d
     else:
         if audio.shape[0] != b or audio.shape[-1] != cfg.audio_dim:
             raise ValueError(f"audio must be (b, t, {cfg.audio_dim}) or (b, {K}, t, {cfg.audio_dim}) with b = {b}, got {tuple(audio.shape)}")
-        a = rearrange(_as_streams(audio.to(dev, dt), K, "audio", 3), "b k t d -> (b k) d t")
-        if a.shape[-1] != n * cfg.downsample:   # audio spans the same time as the tokens: resample to 4n frames
-            a = F.interpolate(a, size=n * cfg.downsample, mode="linear", align_corners=False)
-        aud = rearrange(self.audio_tcn(rearrange(a, "B d t -> B t d")), "(b k) n d -> b k n d", b=b)
-        aud = torch.where(drop_audio[:, None, None, None], null, aud)
+        a, valid = self.audio_frames(audio, n, audio_mask, pad_mask)                         # (b k, 4n, da), (b k, 4n)
+        aud = rearrange(self.audio_tcn(a.to(dt), valid), "(b k) n d -> b k n d", b=b)
+        has = rearrange(valid, "(b k) (n f) -> b k n f", b=b, f=cfg.downsample).any(-1)       # (b, K, n) token has audio
+        aud = torch.where(drop_audio[:, None, None, None] | ~has[..., None], null, aud)       # no audio -> learned null
     return Context(kv, aud, b)
-MotionGenerator.condition = _condition
+
+# %% ../nbs/06_generator.ipynb #1bbf5310
+@patch
+def audio_frames(self: MotionGenerator, audio, num_tokens: int, audio_mask=None, pad_mask=None):
+    "Normalized audio `(b*k, 4n, da)` and its validity `(b*k, 4n)` for `num_tokens` tokens, missing frames zeroed."
+    cfg, dev, K, t = self.cfg, module_device(self), self.cfg.num_streams, num_tokens * self.cfg.downsample
+    b = audio.shape[0]
+    a = _as_streams(torch.as_tensor(audio).to(dev, torch.float32), K, "audio", 3)        # (b, k, t', da)
+    valid = ~a.isnan().any(-1)                                                           # NaN frame = no audio
+    if audio_mask is not None:
+        am = torch.as_tensor(audio_mask, device=dev).bool()
+        if am.shape[0] != b or am.shape[-1] != a.shape[2]:
+            raise ValueError(f"audio_mask must be (b, t) or (b, {K}, t) = ({b}, {a.shape[2]}) like audio, got {tuple(am.shape)}")
+        valid = valid & _as_streams(am, K, "audio_mask", 2)
+    # Audio starts with the first token: frames past 4n are cut, missing ones are padded as "no audio"; never stretched.
+    a, valid = a[..., :t, :], valid[..., :t]
+    if a.shape[2] < t: a, valid = F.pad(a, (0, 0, 0, t - a.shape[2])), F.pad(valid, (0, t - valid.shape[2]), value=False)
+    if pad_mask is not None: valid = valid & repeat(pad_mask.to(dev).bool(), "b n -> b k (n f)", k=K, f=cfg.downsample)
+    a = (a.nan_to_num(0.0) - self.audio_mean.float()) / self.audio_std.float()           # training-audio statistics
+    a = a.masked_fill(~valid[..., None], 0.0)
+    return rearrange(a, "b k t d -> (b k) t d"), rearrange(valid, "b k t -> (b k) t")
 
 # %% ../nbs/06_generator.ipynb #4333863d
-def _run(self, tokens, ctx: Context, valid=None):
+@patch
+def run(self: MotionGenerator, tokens, ctx: Context, valid=None):
     "Logits `(b, n, k, c)` and critic logits `(b, n, k)` for tokens `(b, n, k)` under a prepared context."
     cfg = self.cfg
     b, n, K = tokens.shape
@@ -315,16 +382,19 @@ def _run(self, tokens, ctx: Context, valid=None):
     critic = torch.einsum("bknd,kd->bnk", h, self.critic_w) + self.critic_b                 # (b, n, k)
     return logits, critic
 
-def _forward(self, tokens, text=None, text_mask=None, audio=None, pad_mask=None, drop_text=None, drop_audio=None):
-    "Contract: `tokens (b,n,k)`, `pad_mask (b,n)` True = valid -> `(logits (b,n,k,c), critic (b,n,k))`."
+@patch
+def forward(self: MotionGenerator, tokens, text=None, text_mask=None, audio=None, pad_mask=None, drop_text=None,
+            drop_audio=None, audio_mask=None):
+    "Contract: `tokens (b,n,k)`, `pad_mask (b,n)` True = valid, `audio_mask (b,t)` True = audio -> `(logits (b,n,k,c), critic (b,n,k))`."
     tokens = check_tensor(tokens, "tokens", ndim=3)
     if tokens.shape[-1] != self.cfg.num_streams:
         raise ValueError(f"tokens must be (b, n, {self.cfg.num_streams}), got {tuple(tokens.shape)}")
     if pad_mask is not None and tuple(pad_mask.shape) != tuple(tokens.shape[:2]):
         raise ValueError(f"pad_mask must be (b, n) = {tuple(tokens.shape[:2])}, got {tuple(pad_mask.shape)}")
-    ctx = self.condition(tokens.shape[1], tokens.shape[0], text, text_mask, audio, drop_text, drop_audio)
-    return self.run(tokens.long(), ctx, None if pad_mask is None else pad_mask.bool())
-MotionGenerator.run, MotionGenerator.forward = _run, _forward
+    valid = (tokens != self.cfg.pad_id).any(-1) if pad_mask is None else pad_mask.bool()    # (b, n)
+    ctx = self.condition(tokens.shape[1], tokens.shape[0], text, text_mask, audio, drop_text, drop_audio,
+                         audio_mask=audio_mask, pad_mask=valid)
+    return self.run(tokens.long(), ctx, valid)
 
 # %% ../nbs/06_generator.ipynb #87c668fd
 def cosine_mask(valid, num_streams, tau_per_stream=0.5, generator=None):
@@ -360,7 +430,7 @@ def binary_auc(scores, labels) -> float:
 
 # %% ../nbs/06_generator.ipynb #1e499bc1
 def mlm_loss(model: MotionGenerator, tokens, pad_mask=None, text=None, text_mask=None, audio=None, generator=None,
-             drop_text=None, drop_audio=None) -> dict:
+             drop_text=None, drop_audio=None, audio_mask=None) -> dict:
     "Masked-token CE + token-critic BCE on `tokens (b, n, k)`; returns `loss` (tensor) and float metrics."
     cfg, dev = model.cfg, module_device(model)
     tokens = check_tensor(tokens, "tokens", ndim=3).to(dev).long()
@@ -369,7 +439,7 @@ def mlm_loss(model: MotionGenerator, tokens, pad_mask=None, text=None, text_mask
     dt, da = _check_drop(drop_text, b, "drop_text", dev), _check_drop(drop_audio, b, "drop_audio", dev)
     if model.training:   # classifier-free guidance dropout, train() only
         rt, ra = _draw_drops(cfg, b, dev, generator); dt, da = dt | rt, da | ra
-    ctx = model.condition(n, b, text, text_mask, audio, dt, da)
+    ctx = model.condition(n, b, text, text_mask, audio, dt, da, audio_mask=audio_mask, pad_mask=valid)
     masked = cosine_mask(valid, K, cfg.tau_per_stream, generator)                              # (b, n, k)
     inp = torch.where(masked, cfg.mask_id, tokens).masked_fill(~valid[..., None], cfg.pad_id)
     logits, _ = model.run(inp, ctx, valid)                                                    # (b, n, k, c)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from .core import get_logger, module_device, atomic_write
+from .audio import fit_audio_stats
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, mlm_loss, cosine_mask, gumbel_sample,
                            binary_auc, save_generator)
 
@@ -18,7 +19,7 @@ log = get_logger("generator_training")
 
 # %% auto #0
 __all__ = ['log', 'PRETRAINED_GENERATOR', 'TokenWindows', 'collate_tokens', 'generator_step', 'evaluate_generator',
-           'token_windows', 'train_generator', 'plot_generator_metrics']
+           'token_windows', 'token_batches', 'train_generator', 'plot_generator_metrics']
 
 # %% ../nbs/06a_generator_training.ipynb #bc55f627
 class TokenWindows(torch.utils.data.Dataset):
@@ -43,6 +44,23 @@ class TokenWindows(torch.utils.data.Dataset):
         mk = lambda xs: TokenWindows(xs, self.codebook_sizes, self.text_dim, self.audio_dim)
         return mk(a), mk(b)
 
+    def draw(self, i: int, epoch: int, seed: int = 0) -> dict:
+        "Item `i` with its text drawn afresh from all of its clip's `captions`, reproducibly from `(seed, epoch, i)`."
+        it = self.items[i]
+        caps = it.get("captions")
+        if not caps: return it
+        text, mask = caps[int(np.random.default_rng([seed, epoch, i]).integers(len(caps)))]
+        return {**it, "text": text, "text_mask": mask}
+
+    def audio_stats(self) -> tuple[np.ndarray, np.ndarray] | None:
+        "Per-channel (mean, std) of the items' audio over its valid frames (`dms.audio.fit_audio_stats`), or None."
+        with_audio = [it for it in self.items if it.get("audio") is not None]
+        if not with_audio: return None
+        feats = [np.asarray(it["audio"], np.float32) for it in with_audio]
+        valid = [np.ones(len(f), bool) if it.get("audio_mask") is None else np.asarray(it["audio_mask"], bool)
+                 for f, it in zip(feats, with_audio)]
+        return fit_audio_stats(feats, valid)
+
 # %% ../nbs/06a_generator_training.ipynb #f4a35256
 def collate_tokens(items: list, pad_id: int, downsample: int = 4) -> dict:
     "Pad token windows (+ text, audio) into a batch dict; see `TokenWindows`."
@@ -64,15 +82,19 @@ def collate_tokens(items: list, pad_id: int, downsample: int = 4) -> dict:
     if out["has_audio"].any():
         da = next(a for a in auds if a is not None).shape[-1]
         out["audio"] = torch.zeros(b, n * downsample, da)
-        for i, a in enumerate(auds):
-            if a is not None: L = min(len(a), n * downsample); out["audio"][i, :L] = torch.as_tensor(a[:L])
+        out["audio_mask"] = torch.zeros(b, n * downsample, dtype=torch.bool)   # True = audio (not padding, not past its end)
+        for i, (a, it) in enumerate(zip(auds, items)):
+            if a is None: continue
+            L = min(len(a), n * downsample); out["audio"][i, :L] = torch.as_tensor(a[:L])
+            m = it.get("audio_mask")
+            out["audio_mask"][i, :L] = True if m is None else torch.as_tensor(m[:L]).bool()
     return out
 
 # %% ../nbs/06a_generator_training.ipynb #9c2948f6
 def generator_step(model: MotionGenerator, batch: dict) -> dict:
     "`fit` step: `mlm_loss` on a `collate_tokens` batch (items without text/audio get the null condition)."
     return mlm_loss(model, batch["tokens"], batch["pad_mask"], text=batch.get("text"), text_mask=batch.get("text_mask"),
-                    audio=batch.get("audio"), drop_text=~batch["has_text"], drop_audio=~batch["has_audio"])
+                    audio=batch.get("audio"), audio_mask=batch.get("audio_mask"), drop_text=~batch["has_text"], drop_audio=~batch["has_audio"])
 
 # %% ../nbs/06a_generator_training.ipynb #c5e3806b
 @torch.no_grad()
@@ -87,7 +109,7 @@ def evaluate_generator(model: MotionGenerator, dataset, batch_size: int = 32, se
             bt = collate_tokens([dataset[j] for j in range(i, min(i + batch_size, len(dataset)))], cfg.pad_id, cfg.downsample)
             tokens, valid = bt["tokens"].to(dev), bt["pad_mask"].to(dev)
             ctx = model.condition(tokens.shape[1], tokens.shape[0], bt.get("text"), bt.get("text_mask"), bt.get("audio"),
-                                  ~bt["has_text"], ~bt["has_audio"])
+                                  ~bt["has_text"], ~bt["has_audio"], audio_mask=bt.get("audio_mask"), pad_mask=valid)
             masked = cosine_mask(valid, cfg.num_streams, cfg.tau_per_stream, gen)
             inp = torch.where(masked, cfg.mask_id, tokens).masked_fill(~valid[..., None], cfg.pad_id)
             logits, _ = model.run(inp, ctx, valid)
@@ -130,13 +152,24 @@ def token_windows(data, tokenizer, text_encoder=None, window: int = 30, stride: 
         toks = tokenizer.encode(torch.as_tensor(feats[None, :T], device=module_device(tokenizer)))[0].cpu()  # (n, k)
         for w, (s, e) in enumerate(_split_windows(len(toks), window, stride, min_len)):
             item = dict(tokens=toks[s:e].long(), group=it["name"].split("~")[0], text=None, text_mask=None, audio=None)
-            if text_encoder is not None: item["text"], item["text_mask"] = enc(it["captions"][w % len(it["captions"])])
+            if text_encoder is not None:   # every caption, drawn afresh each epoch (`draw`); a fixed one for evaluation
+                item["captions"] = [enc(c) for c in it["captions"]]
+                item["text"], item["text_mask"] = item["captions"][w % len(item["captions"])]
             if it.get("has_audio"):   # frames [4s, 4e): the same seconds as the window's tokens
                 item["audio"] = torch.as_tensor(np.asarray(it["audio"][s * ds: e * ds], dtype=np.float32))
+                if it.get("audio_valid") is not None:   # False past the end of the clip's track
+                    item["audio_mask"] = torch.as_tensor(np.asarray(it["audio_valid"][s * ds: e * ds], dtype=bool))
             items.append(item); names.append(f"{it['name']}@{s}")
     tokenizer.train(was)
     return TokenWindows(items, tokenizer.codebook_sizes, text_dim=getattr(text_encoder, "dim", 384),
                         audio_dim=int(getattr(data, "audio_dim", 35)) or 35, names=names)
+
+# %% ../nbs/06a_generator_training.ipynb #d4eb7989
+def token_batches(dataset: TokenWindows, batch_size: int, pad_id: int, downsample: int = 4, seed: int = 0, epoch: int = 0):
+    "One epoch of shuffled `collate_tokens` batches, reproducible from `(seed, epoch)`; captions drawn afresh (`draw`)."
+    order = torch.randperm(len(dataset), generator=torch.Generator().manual_seed(seed * 1000 + epoch)).tolist()
+    for i in range(0, len(order) - batch_size + 1 if len(order) >= batch_size else 1, batch_size):
+        yield collate_tokens([dataset.draw(j, epoch, seed) for j in order[i:i + batch_size]], pad_id, downsample)
 
 # %% ../nbs/06a_generator_training.ipynb #0ecf9d07
 def train_generator(token_dataset: TokenWindows, config="tiny", out_dir=None, steps: int = 2000, seed: int = 0,
@@ -150,13 +183,11 @@ def train_generator(token_dataset: TokenWindows, config="tiny", out_dir=None, st
                                       "audio_dim": token_dataset.audio_dim, **overrides})
     torch.manual_seed(seed)
     model = MotionGenerator(cfg).to(device or "cpu")
+    stats = token_dataset.audio_stats()   # audio is standardized with the training audio's statistics, saved with the model
+    if stats is not None: model.set_audio_stats(*stats)
     tcfg = TrainConfig(lr=lr, warmup=warmup if warmup is not None else min(200, steps // 10), steps=steps,
                        batch_size=batch_size, seed=seed, eval_every=eval_every, log_every=log_every, ckpt_every=0)
-    gen = torch.Generator().manual_seed(seed)
-    def batches(epoch):   # an endless shuffled stream, reproducible from the seed
-        order = torch.randperm(len(token_dataset), generator=torch.Generator().manual_seed(seed * 1000 + epoch)).tolist()
-        for i in range(0, len(order) - batch_size + 1 if len(order) >= batch_size else 1, batch_size):
-            yield collate_tokens([token_dataset[j] for j in order[i:i + batch_size]], cfg.pad_id, cfg.downsample)
+    def batches(epoch): return token_batches(token_dataset, batch_size, cfg.pad_id, cfg.downsample, seed, epoch)
     eval_fn = None if eval_dataset is None else (lambda m: {f"heldout_{k}": v for k, v in evaluate_generator(m, eval_dataset).items()})
     history = fit(model, generator_step, batches, tcfg, eval_fn=eval_fn, ckpt_dir=ckpt_dir, progress=progress)
     metrics = dict(config=asdict(cfg), steps=steps, history=list(history),

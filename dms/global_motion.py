@@ -10,12 +10,14 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 from einops import rearrange
+from fastcore.basics import patch
 from .core import check_tensor, check_array, module_device, get_logger, atomic_write
 from .representation import FeatureLayout, Normalizer, split_parts, features_to_positions
+from .vqvae import PRESETS, check_preset
 
 # %% auto #0
-__all__ = ['PRETRAINED', 'GlobalConfig', 'TemporalBlock', 'GlobalMotionPredictor', 'body_inputs', 'body_targets', 'root_paths',
-           'trajectory_metrics', 'global_step', 'train_global', 'load_global']
+__all__ = ['PRETRAINED', 'GlobalConfig', 'global_config', 'TemporalBlock', 'GlobalMotionPredictor', 'body_inputs', 'body_targets',
+           'root_paths', 'trajectory_metrics', 'global_step', 'train_global', 'load_global']
 
 # %% ../nbs/05a_global.ipynb #837a92de
 @dataclass(frozen=True)
@@ -39,9 +41,21 @@ class GlobalConfig:
         if self.kernel % 2 == 0: raise ValueError(f"GlobalConfig.kernel must be odd, got {self.kernel}")
 
     @classmethod
-    def tiny(cls, **kw): return cls(**{**dict(dim=32, spatial_layers=1, temporal_blocks=2, kernel=9), **kw})
+    def tiny(cls, **kw): return global_config("tiny", **kw)
     @classmethod
-    def paper(cls, **kw): return cls(**kw)
+    def small(cls, **kw): return global_config("small", **kw)
+    @classmethod
+    def paper(cls, **kw): return global_config("paper", **kw)
+    @classmethod
+    def large(cls, **kw): return global_config("large", **kw)
+
+def global_config(preset: str = "tiny", **overrides) -> GlobalConfig:
+    "The `GlobalConfig` of `preset`, one of `dms.vqvae.PRESETS` (the same vocabulary as the tokenizer's)."
+    presets = dict(tiny=dict(dim=32, spatial_layers=1, temporal_blocks=2, kernel=9),
+                   small=dict(dim=64, spatial_layers=2, temporal_blocks=3),
+                   paper=dict(),  # the field defaults: dim 128, 3 spatial layers of 4 heads, kernel 15 (PAPER_NOTES)
+                   large=dict(dim=256, heads=8, spatial_layers=4, temporal_blocks=4))
+    return GlobalConfig(**{**presets[check_preset(preset)], **overrides})
 
 # %% ../nbs/05a_global.ipynb #70e81a61
 class TemporalBlock(nn.Module):
@@ -94,21 +108,22 @@ def body_targets(body: torch.Tensor, cfg: GlobalConfig) -> torch.Tensor:
     return torch.cat([body[..., lay.root], body[..., lay.contact]], -1)
 
 # %% ../nbs/05a_global.ipynb #c995dda0
-def _normalized_body(self, features: torch.Tensor) -> torch.Tensor:
+@patch
+def normalized_body(self: GlobalMotionPredictor, features: torch.Tensor) -> torch.Tensor:
     "Raw full features (..., t, D) -> normalized body part features (..., t, 137)."
     body = split_parts(features, self.cfg.codes, self.cfg.skeleton)["body"]
     return (body - self.norm_mean) / self.norm_std
 
-def _set_normalizer(self, normalizer: Normalizer):
+@patch
+def set_normalizer(self: GlobalMotionPredictor, normalizer: Normalizer):
     "Use the statistics of a body-part `Normalizer`."
     self.norm_mean.copy_(torch.as_tensor(normalizer.mean)); self.norm_std.copy_(torch.as_tensor(normalizer.std))
     return self
 
-GlobalMotionPredictor.normalized_body, GlobalMotionPredictor.set_normalizer = _normalized_body, _set_normalizer
-
 # %% ../nbs/05a_global.ipynb #02bb0fe8
+@patch
 @torch.no_grad()
-def _fill_root(self, features):
+def fill_root(self: GlobalMotionPredictor, features):
     "Raw features (t, D) or (b, t, D), NumPy or torch -> the same with the root xz velocity predicted."
     is_np = not isinstance(features, torch.Tensor)
     x = torch.as_tensor(check_array(features, "features") if is_np else features, dtype=torch.float32, device=module_device(self))
@@ -123,8 +138,6 @@ def _fill_root(self, features):
     out = xb.clone(); out[..., lay.root.start + 1:lay.root.start + 3] = xz
     out = out[0] if x.ndim == 2 else out
     return out.cpu().numpy() if is_np else out.to(features.dtype)
-
-GlobalMotionPredictor.fill_root = _fill_root
 
 # %% ../nbs/05a_global.ipynb #227e7d4c
 def root_paths(features: np.ndarray, codes: str = "gpvc", skeleton: str = "smplx52") -> np.ndarray:
@@ -172,17 +185,18 @@ import json
 
 def train_global(dataset, config="tiny", out_dir=None, steps: int = 1000, seed: int = 0, batch_size: int = 32,
                  window: int = 64, lr: float = 1e-3, warmup: int = 50, val_fraction: float = 0.15, eval_window: int = 120,
-                 ckpt_dir=None, resume: bool = True, progress: bool = True, tokenizer=None, recon_prob: float = 0.0,
+                 ckpt_dir=None, resume: bool = True, progress: bool = True, tokenizer=None, recon_prob: float = 0.5,
                  init: GlobalMotionPredictor | None = None, **overrides) -> dict:
-    """Train a `GlobalMotionPredictor` (`config`: 'tiny', 'paper' or a `GlobalConfig`) on `dataset`; return its metrics.
-    With a `tokenizer`, the metrics also include the error when the predictor sees tokenizer reconstructions (`val_tok_*`),
-    and `recon_prob` > 0 trains on such reconstructions that often. `init`: a trained predictor to fine-tune (its config
-    and normalizer are kept)."""
+    """Train a `GlobalMotionPredictor` (`config`: a preset name of `PRESETS` or a `GlobalConfig`) on `dataset`; return its
+    metrics. With a `tokenizer`, a fraction `recon_prob` of the batches feeds its reconstructions as input (targets stay
+    the true ones), because decoded tokens are what the predictor sees at inference; the metrics then also include the
+    error on reconstructions (`val_tok_*`). `init`: a trained predictor to fine-tune (its config and normalizer are kept)."""
     torch.manual_seed(seed)
     if isinstance(config, str):
-        if config not in ("tiny", "paper"): raise ValueError(f"config must be 'tiny', 'paper' or a GlobalConfig, got {config!r}")
-        config = getattr(GlobalConfig, config)(**overrides)
-    if not isinstance(config, GlobalConfig): raise ValueError(f"config must be 'tiny', 'paper' or a GlobalConfig, got {type(config).__name__}")
+        if config not in PRESETS: raise ValueError(f"config must be a preset {PRESETS} or a GlobalConfig, got {config!r}")
+        config = global_config(config, **overrides)
+    if not isinstance(config, GlobalConfig): raise ValueError(f"config must be a preset {PRESETS} or a GlobalConfig, got {type(config).__name__}")
+    if not 0 <= recon_prob <= 1: raise ValueError(f"recon_prob must be in [0, 1], got {recon_prob}")
     feats, names = clip_features(dataset, config.codes, config.skeleton)
     tr, va = split_names(names, val_fraction, seed)
     train_f, val_f = [feats[i] for i in tr], [feats[i] for i in va]

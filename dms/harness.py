@@ -5,7 +5,7 @@
 # %% ../nbs/08c_harness.ipynb #f53ebc4a
 from __future__ import annotations
 import json, re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
@@ -15,8 +15,9 @@ from . import metrics as M
 log = get_logger("harness")
 
 # %% auto #0
-__all__ = ['log', 'COLUMNS', 'wave_side', 'EvalCase', 'eval_cases', 'as_motion', 'motion_scores', 'EvalTable', 'summarize',
-           'evaluate']
+__all__ = ['log', 'COLUMNS', 'wave_side', 'EvalCase', 'eval_cases', 'repeat_rng', 'draw_captions', 'as_motion', 'motion_scores',
+           'EvalTable', 'summarize', 'evaluate', 'clip_family', 'check_disjoint', 'pipeline_generate_fn',
+           'evaluate_pipe']
 
 # %% ../nbs/08c_harness.ipynb #992bbe0a
 _WAVE = re.compile(r"\bwav(?:e|es|ing)\b(?:\W+\w+){0,3}?\W+(left|right)\b|\b(left|right)\b(?:\W+\w+){0,2}?\W+(?:hand|arm)\b.*\bwav", re.I)
@@ -29,31 +30,45 @@ def wave_side(caption: str) -> str | None:
 # %% ../nbs/08c_harness.ipynb #d13a4ea4
 @dataclass
 class EvalCase:
-    "One test prompt with its real motion."
+    "One test clip with its real motion and every caption it has (one is drawn per repetition)."
     name: str                       # clip id
-    caption: str                    # the prompt
+    caption: str                    # the first caption (the one `captions` draws start from)
     positions: np.ndarray           # (T, 52, 3) real motion
-    seconds: float                  # length asked of the generator
+    seconds: float                  # length asked of the generator: the clip's own length
     fps: float = 30.0               # frames per second
     audio: tuple | None = None      # (wave, sample_rate) or None
-    wave: str | None = None         # hand the prompt asks to wave ('left'/'right') or None
+    wave: str | None = None         # hand `caption` asks to wave ('left'/'right') or None
     bpm: float | None = None        # tempo of the audio (params['bpm'] or estimated), None without audio
     beat_offset: float | None = None  # time (s) of the first beat when the clip's params give it
+    captions: tuple = ()            # all of the clip's captions (empty: just `caption`)
 
-def eval_cases(dataset_split, seed: int = 0) -> list[EvalCase]:
+def eval_cases(dataset_split) -> list[EvalCase]:
     "`EvalCase`s from clips (objects with name, positions, captions, fps, audio, sample_rate, params)."
-    rng, cases = np.random.default_rng(seed), []
+    cases = []
     for i, c in enumerate(dataset_split):
         caps, p = list(c.captions), dict(getattr(c, "params", {}) or {})
         if not caps: raise ValueError(f"dataset_split[{i}] ({c.name}) has no captions")
-        cap = caps[int(rng.integers(len(caps)))]
         fps = float(getattr(c, "fps", 30.0))
         pos = check_array(c.positions, f"dataset_split[{i}].positions", ndim=3, min_len=2).astype(np.float32)
         audio = (c.audio, int(c.sample_rate)) if getattr(c, "audio", None) is not None else None
-        cases.append(EvalCase(c.name, cap, pos, (len(pos) - 1) / fps, fps, audio, wave_side(cap),
-                              p.get("bpm") if audio else None, p.get("beat_offset") if audio else None))
+        cases.append(EvalCase(c.name, caps[0], pos, (len(pos) - 1) / fps, fps, audio, wave_side(caps[0]),
+                              p.get("bpm") if audio else None, p.get("beat_offset") if audio else None, tuple(caps)))
     if not cases: raise ValueError("dataset_split is empty; expected at least one clip")
     return cases
+
+# %% ../nbs/08c_harness.ipynb #45e8bd97
+def repeat_rng(seed: int, r: int) -> np.random.Generator:
+    "The generator of repetition `r`: it draws that repetition's captions and R-precision batches."
+    return np.random.default_rng([int(seed), int(r)])
+
+def draw_captions(cases, rng) -> list[EvalCase]:
+    "`cases` with one caption per clip drawn by `rng` (T2M-GPT/MoMask draw a clip's caption afresh in every repetition)."
+    out = []
+    for c in cases:
+        caps = c.captions or (c.caption,)
+        cap = caps[int(rng.integers(len(caps)))]
+        out.append(replace(c, caption=cap, wave=wave_side(cap)))
+    return out
 
 # %% ../nbs/08c_harness.ipynb #1f443df8
 def as_motion(x, name: str = "motion") -> tuple[np.ndarray, np.ndarray]:
@@ -77,12 +92,16 @@ def _bpm_and_beats(case: EvalCase, beat_offset: float | None = None):
     return float(case.bpm or np.atleast_1d(tempo)[0]), np.round(np.asarray(times) * case.fps).astype(int)
 
 def motion_scores(text_emb, motion_emb, real_emb, positions, cases, batch_size: int = 32, diversity_times: int = 300,
-                  rng=None, audio_info=None, ba_sigma: float = 3.0, ba_smooth: float = 5.0) -> dict:
+                  rng=None, audio_info=None, ba_sigma: float = 3.0, ba_smooth: float = 5.0, order=None) -> dict:
     "Metrics of one set of motions: FID, R@1-3, MM-Dist, Diversity, plausibility, beat alignment and procedural checks."
     n, bs = len(cases), min(batch_size, len(cases))
-    r = M.r_precision(text_emb, motion_emb, batch_size=bs, top_k=min(3, bs))
+    # R-precision and MM-Dist in batches of `bs` pairs taken in `order` (a seeded shuffle, T2M-GPT/MoMask)
+    o = np.arange(n) if order is None else np.asarray(order)
+    if sorted(o.tolist()) != list(range(n)): raise ValueError(f"order must be a permutation of range({n}), got {order!r}")
+    t_o, m_o = np.asarray(text_emb)[o], np.asarray(motion_emb)[o]
+    r = M.r_precision(t_o, m_o, batch_size=bs, top_k=min(3, bs))
     s = dict(fid=M.fid(real_emb, motion_emb), **{f"r@{k + 1}": float(v) for k, v in enumerate(r)},
-             mm_dist=M.matching_score(text_emb, motion_emb, batch_size=bs),
+             mm_dist=M.matching_score(t_o, m_o, batch_size=bs),
              diversity=M.diversity(motion_emb, min(diversity_times, n - 1), rng=rng),
              skating=float(np.mean([M.foot_skating_ratio(p, c.fps) for p, c in zip(positions, cases)])),
              penetration=float(np.mean([M.floor_penetration(p) for p, c in zip(positions, cases)])))
@@ -148,34 +167,82 @@ def _generate(generate_fn, cases, seed):
     if len(out) != len(cases): raise ValueError(f"generate_fn returned {len(out)} motions for {len(cases)} captions")
     return [as_motion(x, f"generate_fn output {i} ({cases[i].name})") for i, x in enumerate(out)]
 
+def _text_table(evaluator, cases) -> dict:
+    "{caption: embedding} for every caption of every case, embedded once."
+    caps = sorted({c for case in cases for c in (case.captions or (case.caption,))})
+    return dict(zip(caps, evaluator.embed_text(caps)))
+
 def evaluate(generate_fn, dataset_split, evaluator, repeats: int = 20, name: str = "model", seed: int = 0,
              batch_size: int = 32, diversity_times: int = 300, mm_times: int = 10, ba_sigma: float = 3.0,
              ba_smooth: float = 5.0, out_dir=None, progress: bool = True) -> EvalTable:
     "Score `generate_fn(texts, audio, seconds, seed)` on `dataset_split` in `evaluator`'s space; R repeats, mean ± 95 % CI."
     if not isinstance(repeats, int) or repeats < 1: raise ValueError(f"repeats must be an int >= 1, got {repeats!r}")
-    cases = eval_cases(dataset_split, seed)
+    cases = eval_cases(dataset_split)
     if len(cases) < 3: raise ValueError(f"dataset_split has {len(cases)} clips; the metrics need at least 3")
-    text_emb = evaluator.embed_text([c.caption for c in cases])
+    text_of = _text_table(evaluator, cases)
     real = [as_motion(c.positions, f"real {c.name}") for c in cases]
     real_emb = evaluator.embed_motion([f for f, _ in real])
     audio_info = {i: _bpm_and_beats(c, c.beat_offset) for i, c in enumerate(cases) if c.audio is not None}
     kw = dict(batch_size=batch_size, diversity_times=diversity_times, audio_info=audio_info, ba_sigma=ba_sigma, ba_smooth=ba_smooth)
     real_runs, gen_runs, gen_embs = [], [], []
     for r in tqdm(range(repeats), desc=f"evaluate {name}", disable=not progress):
-        # both rows draw the same Diversity pairs (same seed), so a perfect copy scores exactly like the real row
-        real_runs.append(motion_scores(text_emb, real_emb, real_emb, [p for _, p in real], cases, rng=seed + r, **kw))
-        gen = _generate(generate_fn, cases, seed + r)
+        rng = repeat_rng(seed, r)
+        drawn = draw_captions(cases, rng)                                   # one caption per clip, afresh
+        order = rng.permutation(len(cases))                                 # this repetition's R-precision batches
+        text_emb = np.stack([text_of[c.caption] for c in drawn])           # (n, d)
+        # both rows draw the same Diversity pairs and batches, so a perfect copy scores exactly like the real row
+        real_runs.append(motion_scores(text_emb, real_emb, real_emb, [p for _, p in real], drawn, rng=seed + r, order=order, **kw))
+        gen = _generate(generate_fn, drawn, seed + r)
         emb = evaluator.embed_motion([f for f, _ in gen]); gen_embs.append(emb)
-        gen_runs.append(motion_scores(text_emb, emb, real_emb, [p for _, p in gen], cases, rng=seed + r, **kw))
+        gen_runs.append(motion_scores(text_emb, emb, real_emb, [p for _, p in gen], drawn, rng=seed + r, order=order, **kw))
     rows = {"real": summarize(real_runs), name: summarize(gen_runs)}
     if repeats >= 2:
         mm = M.multimodality(np.stack(gen_embs, 1), min(mm_times, repeats - 1), rng=seed)   # (n, R, d)
         rows[name]["mmodality"] = (mm, None)
-    notes = dict(repeats=repeats, cases=len(cases), r_precision_batch=min(batch_size, len(cases)),
+    notes = dict(repeats=repeats, cases=len(cases), r_precision_batch=min(batch_size, len(cases)), r_precision_shuffled=True,
+                 captions_per_repeat="one drawn per clip", lengths="each clip's own",
                  diversity_times=min(diversity_times, len(cases) - 1), mm_times=min(mm_times, repeats - 1),
                  wave_cases=sum(c.wave is not None for c in cases), audio_cases=len(audio_info), seed=seed,
                  beat_align_sigma=ba_sigma, beat_align_smooth=ba_smooth,
                  evaluator_data_version=getattr(getattr(evaluator, "cfg", None), "data_version", ""))
     table = EvalTable(rows, notes)
+    if out_dir is not None: table.save(out_dir)
+    return table
+
+# %% ../nbs/08c_harness.ipynb #252645df
+def clip_family(clip) -> str:
+    "The family of `clip`: `clip.family` when it has one, else its name without a '~mirror'-style suffix."
+    return getattr(clip, "family", None) or str(clip.name).split("~")[0]
+
+def check_disjoint(test_clips, train_clips) -> None:
+    "Raise ValueError when a family of `test_clips` also appears in `train_clips` (a clip, its mirror or its seed family)."
+    shared = sorted({clip_family(c) for c in test_clips} & {clip_family(c) for c in train_clips})
+    if shared: raise ValueError(f"{len(shared)} test families are also in the training clips, e.g. {shared[:5]}; "
+                                "expected a held-out split such as bundled_clips(split='test')")
+
+# %% ../nbs/08c_harness.ipynb #ee2f1826
+def pipeline_generate_fn(pipe, steps: int = 24, progress: bool = False, **gen_kw):
+    "A `generate_fn` for `evaluate` from a `DMS`-like `pipe`: every caption at its clip's own length (at least 0.5 s)."
+    def generate_fn(texts, audios, seconds, seed):
+        items = list(zip(texts, audios, seconds))
+        return [pipe(text=t, audio=a, seconds=max(float(s), 0.5), steps=steps, seed=seed * 10_000 + i, **gen_kw).positions
+                for i, (t, a, s) in enumerate(tqdm(items, desc="generate", leave=False, disable=not progress))]
+    return generate_fn
+
+def _version(model) -> str: return getattr(getattr(model, "cfg", None), "data_version", "")
+
+def evaluate_pipe(pipe, test_clips, evaluator, repeats: int = 20, steps: int = 24, seed: int = 0, name: str = "dms",
+                  train_clips=None, out_dir=None, progress: bool = True, **gen_kw) -> EvalTable:
+    "Score `pipe` on held-out `test_clips` with the T2M-GPT/MoMask protocol (`evaluate`); `train_clips` are checked disjoint."
+    test_clips = list(test_clips)
+    if train_clips is not None: check_disjoint(test_clips, train_clips)
+    ret = getattr(pipe, "retriever", None)                  # a dms.evaluator.Reranked pipeline ranks with this model
+    if ret is not None and (ret is evaluator or _version(ret) and _version(ret) == _version(evaluator)):
+        raise ValueError(f"the reranking retriever was trained on the evaluator's data ({_version(ret)!r}); train it apart "
+                         "(dms.evaluator.train_retriever) so the evaluation stays honest")
+    table = evaluate(pipeline_generate_fn(pipe, steps, progress, **gen_kw), test_clips, evaluator, repeats=repeats,
+                     name=name, seed=seed, progress=progress)
+    table.notes.update(steps=steps, test_families=len({clip_family(c) for c in test_clips}),
+                       checked_disjoint=train_clips is not None, rerank=getattr(pipe, "n", None), **{k: v for k, v in gen_kw.items() if isinstance(v, (int, float, str))})
     if out_dir is not None: table.save(out_dir)
     return table

@@ -9,7 +9,8 @@ import functools
 from pathlib import Path
 import numpy as np
 from .core import get_logger
-from .data import Clip, body_rest_offsets, finger_rotations
+from .record import Clip
+from .rest_pose import body_rest_offsets, finger_rotations
 from .skeleton import forward_kinematics, get_skeleton
 
 _log = get_logger("mocap")

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 import numpy as np
+from fastcore.basics import patch
 from .core import check_array, atomic_write
 from .skeleton import get_skeleton, SKELETONS
 from .representation import check_positions, features_to_positions, recover_from_ric, motion_features, FeatureLayout
@@ -44,28 +45,29 @@ class Motion:
         return f"Motion({self.num_frames} frames, {self.fps:g} fps, {name!r}, {self.duration:.2f} s)"
 
 # %% ../nbs/02b_motion.ipynb #7e307972
-def _from_features(cls, features, codes: str = "gpvc", skeleton="smplx52", fps: float = 30.0, **conditions) -> Motion:
+@patch(cls_method=True)
+def from_features(cls: Motion, features, codes: str = "gpvc", skeleton="smplx52", fps: float = 30.0, **conditions) -> Motion:
     "A `Motion` decoded from `(T, D)` features (`features_to_positions`)."
     pos = features_to_positions(features, codes, skeleton)
     return cls(np.asarray(pos), fps=fps, skeleton=get_skeleton(skeleton).name, features=features, conditions=conditions)
 
-def _to_features(self, codes: str = "gpvc", **kw) -> np.ndarray:
+@patch
+def to_features(self: Motion, codes: str = "gpvc", **kw) -> np.ndarray:
     "`motion_features` of this clip: `(T-1, D)`."
     return motion_features(self.positions, codes, self.skeleton, **kw)
-
-Motion.from_features = classmethod(_from_features)
-Motion.to_features = _to_features
 
 # %% ../nbs/02b_motion.ipynb #8b75ccfe
 _BY_JOINTS = {52: "smplx52", 22: "t2m22", 15: "deepmimic"}
 
-def _to_npy(self, path) -> Path:
+@patch
+def to_npy(self: Motion, path) -> Path:
     "Write positions `(T, J, 3)` float32 to `path` (atomically)."
     path = Path(path)
     with atomic_write(path) as f: np.save(f, self.positions.astype(np.float32))
     return path
 
-def _from_npy(cls, path, fps: float | None = None, skeleton=None, codes: str | None = None) -> Motion:
+@patch(cls_method=True)
+def from_npy(cls: Motion, path, fps: float | None = None, skeleton=None, codes: str | None = None) -> Motion:
     "Read positions `(T, J, 3)` or features `(T, D)` (263: HumanML3D, 317: gpvc, 623: gprvc) from an `.npy` file."
     path = Path(path)
     if not path.is_file(): raise FileNotFoundError(f"motion file {path} does not exist")
@@ -83,24 +85,44 @@ def _from_npy(cls, path, fps: float | None = None, skeleton=None, codes: str | N
             if FeatureLayout(sk, c).dim == a.shape[1]: return cls.from_features(a, c, sk, fps or sk.fps)
     raise ValueError(f"{path}: expected positions (T, J, 3) or features (T, 263 | 317 | 623), got shape {a.shape}")
 
-Motion.to_npy = _to_npy
-Motion.from_npy = classmethod(_from_npy)
-
 # %% ../nbs/02b_motion.ipynb #7b5d8ff5
-def _to_bvh(self, path, **kw) -> Path:
-    "Write the clip as a BVH file (see `dms.bvh.write_bvh`)."
+@patch
+def to_bvh(self: Motion, path, rig=None, exact: bool = False, **kw) -> Path:
+    "Write a BVH file: a rotation-only rig (`rig` 'smplx', 'mixamo', 'unreal' or None) or `exact` translations (`dms.bvh.write_bvh`)."
     from dms.bvh import write_bvh
-    return write_bvh(path, self.positions, self.skeleton, self.fps, **kw)
+    return write_bvh(path, self.positions, self.skeleton, self.fps, rig=rig, exact=exact, **kw)
 
+@patch
+def to_gltf(self: Motion, path, rig=None, **kw) -> Path:
+    "Write a `.glb` with a skinned mannequin playing the clip (`dms.gltf.write_gltf`)."
+    from dms.gltf import write_gltf
+    return write_gltf(path, self.positions, self.skeleton, self.fps, rig=rig, **kw)
+
+@patch
+def to_smplx(self: Motion, path, body_model=None, **kw) -> Path:
+    "Write AMASS-style SMPL-X parameters (`.npz`; `dms.smplx_params.write_smplx`), on `body_model`'s rest if given."
+    from dms.smplx_params import write_smplx
+    if get_skeleton(self.skeleton).name != "smplx52": raise ValueError(f"to_smplx needs an smplx52 motion, got skeleton {self.skeleton!r}")
+    return write_smplx(path, self.positions, self.fps, body_model, **kw)
+
+# %% ../nbs/02b_motion.ipynb #0b5cfe3c
 def _viewer():
     try: import dms.viewer as v
     except ImportError as e: raise ImportError(f"rendering needs the viewer extras (pip install 'dms[viewer]'): {e}") from e
     return v
 
-def _to_mp4(self, path, **kw): "Render an MP4 video (`dms.viewer.render_video`)."; return _viewer().render_video(self, path, **kw)
-def _to_gif(self, path, **kw): "Render an animated GIF (`dms.viewer.render_video`)."; return _viewer().render_video(self, path, **kw)
-def _to_png(self, path, frame=None, **kw): "Render one frame as PNG (`dms.viewer.render_png`)."; return _viewer().render_png(self, path, frame=frame, **kw)
-def _to_html(self, path, **kw): "Write a self-contained 3D HTML page (`dms.viewer.export_html`)."; return _viewer().export_html(self, path, **kw)
-def _show(self, **kw): "Display in a notebook (`dms.viewer.show`)."; return _viewer().show(self, **kw)
+def _webscene():
+    try: import dms.webscene as w
+    except ImportError as e: raise ImportError(f"the web export needs the viewer extras (pip install 'dms[viewer]'): {e}") from e
+    return w
 
-Motion.to_bvh, Motion.to_mp4, Motion.to_gif, Motion.to_png, Motion.to_html, Motion.show = _to_bvh, _to_mp4, _to_gif, _to_png, _to_html, _show
+@patch
+def to_mp4(self: Motion, path, **kw): "Render an MP4 video (`dms.viewer.render_video`)."; return _viewer().render_video(self, path, **kw)
+@patch
+def to_gif(self: Motion, path, **kw): "Render an animated GIF (`dms.viewer.render_video`)."; return _viewer().render_video(self, path, **kw)
+@patch
+def to_png(self: Motion, path, frame=None, **kw): "Render one frame as PNG (`dms.viewer.render_png`)."; return _viewer().render_png(self, path, frame=frame, **kw)
+@patch
+def to_html(self: Motion, path, **kw): "Write a self-contained 3D HTML page (`dms.webscene.export_html`)."; return _webscene().export_html(self, path, **kw)
+@patch
+def show(self: Motion, **kw): "Display in a notebook (`dms.viewer.show`)."; return _viewer().show(self, **kw)

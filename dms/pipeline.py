@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, asdict
 from pathlib import Path
 import numpy as np
 import torch
+from fastcore.basics import patch
 from .core import get_logger, pick_device, module_device, check_array, pretrained_path
 from .motion import Motion
 from .representation import motion_features, features_to_positions
@@ -23,8 +24,7 @@ log = get_logger("pipeline")
 
 # %% auto #0
 __all__ = ['log', 'PRETRAINED_DIR', 'PARTS_DIRS', 'pretrained_dir', 'check_fit', 'DMS', 'chunked_features', 'in_chunks',
-           'align_xz', 'tiny_random_pipeline', 'load_dataset', 'train_part', 'describe_pretrained', 'evaluate_pipeline',
-           'assemble_pretrained', 'model_card']
+           'timeline_spans', 'align_xz', 'tiny_random_pipeline']
 
 # %% ../nbs/10_pipeline.ipynb #42b4e450
 PRETRAINED_DIR = pretrained_path()
@@ -96,7 +96,8 @@ def _audio_from_settings(settings: dict) -> AudioFeatures:
     settings.pop("dim", None)
     return get_audio_features(**settings)
 
-def _from_pretrained(cls, path=None, device=None, text_encoder: TextEncoder | None = None, **kw) -> "DMS":
+@patch(cls_method=True)
+def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder | None = None, **kw) -> "DMS":
     "Load a pipeline folder (default: the bundled tiny model). `text_encoder` overrides the one `pipeline.json` names."
     folder = pretrained_dir(path)
     meta = json.loads((folder / "pipeline.json").read_text()) if (folder / "pipeline.json").exists() else {}
@@ -109,7 +110,8 @@ def _from_pretrained(cls, path=None, device=None, text_encoder: TextEncoder | No
     opts = {k: meta[k] for k in ("max_seconds", "overlap") if k in meta}
     return cls(te, af, tok, glob, gen, info=meta, **{**opts, **kw})
 
-def _save_pretrained(self, path) -> Path:
+@patch
+def save_pretrained(self: DMS, path) -> Path:
     "Write every trained part and `pipeline.json` into folder `path`."
     from dms.checkpoint import save_model
     from dms.core import atomic_write
@@ -123,15 +125,14 @@ def _save_pretrained(self, path) -> Path:
     with atomic_write(folder / "pipeline.json", "w") as f: json.dump(meta, f, indent=1)
     return folder
 
-DMS.from_pretrained = classmethod(_from_pretrained)
-DMS.save_pretrained = _save_pretrained
-
 # %% ../nbs/10_pipeline.ipynb #009be2e6
-def _encode_texts(self, texts):
+@patch
+def _encode_texts(self: DMS, texts):
     batch = self.text_encoder.encode(list(texts))
     return batch.tokens.to(self.device), batch.mask.to(self.device)
 
-def _text_context(self, text=None, part_text=None):
+@patch
+def _text_context(self: DMS, text=None, part_text=None):
     "None, a caption, or per-part captions -> (tokens (1, m, d) or (1, 3, m, d), mask) or None."
     if part_text:
         bad = [p for p in part_text if p not in STREAMS]
@@ -164,17 +165,17 @@ def chunked_features(features: AudioFeatures, wave, sample_rate: int, num_frames
     out = np.zeros((int(num_frames), feats.shape[1]), np.float32); out[:len(feats)] = feats
     return out, np.arange(int(num_frames)) < len(feats)
 
-def _audio_context(self, audio, num_frames: int, sample_rate=None, needed: int | None = None):
+@patch
+def _audio_context(self: DMS, audio, num_frames: int, sample_rate=None, needed: int | None = None):
     "Audio -> features (1, num_frames, d) on the pipeline's device (or None); warn if it covers fewer than `needed` frames."
     if audio is None: return None
     wave, sr = _read_audio(audio, sample_rate)
     feats, valid = chunked_features(self.audio_features, wave, sr, num_frames)
+    feats = np.where(valid[:, None], feats, np.nan).astype(np.float32)  # no audio past the track's end: the generator's learned null
     natural = len(wave) / sr
     if natural > num_frames / self.fps + 0.5: log.info(f"audio is {natural:.1f} s long; using its first {num_frames / self.fps:.1f} s")
     if valid.sum() < (needed or num_frames): warnings.warn(f"audio covers {valid.sum() / self.fps:.1f} s of {(needed or num_frames) / self.fps:.1f} s; the rest is generated without audio")
     return torch.as_tensor(feats, device=self.device)[None]                      # (1, t, d)
-
-DMS._encode_texts, DMS._text_context, DMS._audio_context = _encode_texts, _text_context, _audio_context
 
 # %% ../nbs/10_pipeline.ipynb #81ad2c83
 def in_chunks(fn, x: torch.Tensor, chunk: int, context: int, scale: int = 1) -> torch.Tensor:
@@ -188,7 +189,8 @@ def in_chunks(fn, x: torch.Tensor, chunk: int, context: int, scale: int = 1) -> 
     return torch.cat(out, 1)
 
 @torch.inference_mode()
-def _decode_features(self, tokens) -> np.ndarray:
+@patch
+def decode_features(self: DMS, tokens) -> np.ndarray:
     "Tokens (n, 3) or (1, n, 3) -> raw features (4n, D) with the predicted root velocity."
     tokens = torch.as_tensor(tokens, device=self.device)
     if tokens.ndim == 2: tokens = tokens[None]
@@ -198,15 +200,15 @@ def _decode_features(self, tokens) -> np.ndarray:
     feats = in_chunks(self.global_predictor.fill_root, feats, 150 * f, 16 * f)
     return feats[0].float().cpu().numpy()
 
-def _to_motion(self, features: np.ndarray, num_frames: int, conditions: dict) -> Motion:
+@patch
+def to_motion(self: DMS, features: np.ndarray, num_frames: int, conditions: dict) -> Motion:
     feats = features[:num_frames]
     pos = features_to_positions(feats, self.codes)                                   # (T, 52, 3)
     return Motion(np.asarray(pos, np.float32), fps=self.fps, features=feats, conditions=conditions)
 
-DMS.decode_features, DMS.to_motion = _decode_features, _to_motion
-
 # %% ../nbs/10_pipeline.ipynb #6bdb8376
-def _check_seconds(self, seconds, timeline):
+@patch
+def _check_seconds(self: DMS, seconds, timeline):
     if seconds is None and timeline: seconds = max(float(s.end_s if isinstance(s, Span) else s["end"]) for s in timeline)
     if not isinstance(seconds, (int, float)) or isinstance(seconds, bool) or not math.isfinite(seconds) or seconds <= 0:
         raise ValueError(f"seconds must be a positive number, got {seconds!r}")
@@ -215,7 +217,8 @@ def _check_seconds(self, seconds, timeline):
     if seconds * self.fps < self.frames_per_token: raise ValueError(f"seconds={seconds:g} is shorter than one token ({self.frames_per_token} frames at 30 fps)")
     return float(seconds)
 
-def _spans(timeline):
+def timeline_spans(timeline) -> list:
+    "A timeline of `Span`s, dicts (`start`, `end`, `text`, optional `parts`) or tuples -> list of `Span`."
     out = []
     for i, s in enumerate(timeline):
         if isinstance(s, Span): out.append(s); continue
@@ -226,10 +229,11 @@ def _spans(timeline):
         else: raise ValueError(f"timeline[{i}] must be a Span, a dict or a tuple, got {type(s).__name__}")
     return out
 
-def _call(self, text=None, audio=None, seconds: float | None = 8.0, timeline=None, part_text=None, negative_text=None,
+@patch
+def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, timeline=None, part_text=None, negative_text=None,
           steps: int = 24, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
-          sample_rate=None, top_k=None, top_p=None, progress: bool = False) -> Motion:
-    "Generate a `Motion` from any mix of text, per-part text, audio and a timeline of spans."
+          sample_rate=None, top_k=None, top_p=None, progress: bool = False, clean_feet: bool = False) -> Motion:
+    "Generate a `Motion` from any mix of text, per-part text, audio and a timeline of spans (`clean_feet`: pin planted feet)."
     from dms.sampling import iter_long, window_starts, TimelineText
     from tqdm.auto import tqdm
     seconds = self._check_seconds(seconds, timeline)
@@ -240,7 +244,7 @@ def _call(self, text=None, audio=None, seconds: float | None = 8.0, timeline=Non
     if neg is not None: kw.update(negative_text=neg[0], negative_text_mask=neg[1])
     window = self.generator.cfg.window
     if timeline:
-        spans = _spans(timeline)
+        spans = timeline_spans(timeline)
         cond = dict(conditions=TimelineText(spans, self._encode_texts))
     else:
         spans, ctx = None, self._text_context(text, part_text)
@@ -254,9 +258,12 @@ def _call(self, text=None, audio=None, seconds: float | None = 8.0, timeline=Non
     conditions = dict(text=text, part_text=part_text, negative_text=negative_text, audio=str(audio) if isinstance(audio, (str, Path)) else (None if audio is None else "array"),
                       timeline=[asdict(s) for s in spans] if spans else None, seconds=seconds, steps=steps, guidance=guidance,
                       temperature=temperature, seed=seed, use_critic=use_critic, tokens=tokens[0].cpu().numpy().tolist())
-    return self.to_motion(self.decode_features(tokens), num_frames, conditions)
-
-DMS._check_seconds, DMS.__call__ = _check_seconds, _call
+    motion = self.to_motion(self.decode_features(tokens), num_frames, conditions)
+    if clean_feet:
+        from dms.clean_feet import clean_feet as _clean
+        motion.positions = _clean(motion.positions, motion.skeleton, motion.fps)
+        motion.conditions["clean_feet"] = True
+    return motion
 
 # %% ../nbs/10_pipeline.ipynb #f921b45e
 def align_xz(moving: np.ndarray, fixed: np.ndarray, frames: int = 8, joints=slice(0, 22)) -> np.ndarray:
@@ -271,7 +278,8 @@ def align_xz(moving: np.ndarray, fixed: np.ndarray, frames: int = 8, joints=slic
     return out.astype(np.float32)
 
 # %% ../nbs/10_pipeline.ipynb #73e74c16
-def _edit(self, motion: Motion, frames=None, text=None, parts=STREAMS, part_text=None, audio=None, sample_rate=None,
+@patch
+def edit(self: DMS, motion: Motion, frames=None, text=None, parts=STREAMS, part_text=None, audio=None, sample_rate=None,
           steps: int = 24, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
           blend: int = 4) -> Motion:
     "Regenerate `frames=(start, end)` (default: all) of `parts` of `motion` under new conditions."
@@ -311,8 +319,6 @@ def _edit(self, motion: Motion, frames=None, text=None, parts=STREAMS, part_text
     out.positions[:a] = motion.positions[:a]                                           # the untouched prefix, exactly
     return out
 
-DMS.edit = _edit
-
 # %% ../nbs/10_pipeline.ipynb #5c0851d1
 def tiny_random_pipeline(seed: int = 0, text_encoder: TextEncoder | None = None, window: int = 8) -> DMS:
     "A `DMS` of untrained tiny parts (random weights) fitted to one procedural clip's statistics."
@@ -333,130 +339,3 @@ def tiny_random_pipeline(seed: int = 0, text_encoder: TextEncoder | None = None,
     glob = GlobalMotionPredictor(GlobalConfig.tiny()).set_normalizer(body_norm)
     gen = MotionGenerator(generator_config("tiny", text_dim=te.dim, audio_dim=af.dim, codebook_sizes=tok.codebook_sizes, window=window))
     return DMS(te, af, tok, glob, gen, info={"name": "tiny-random", "seed": seed})
-
-# %% ../nbs/10_pipeline.ipynb #940708d2
-def load_dataset(spec: str = "bundled", split: str = "train", seed: int = 0) -> list:
-    "Clips named by `spec`: 'bundled' ('bundled:N' for N procedural clips) or 'humanml3d:DIR', 'motionx:DIR', 'aistpp:DIR', 'beat:DIR'."
-    if spec == "bundled" or spec.startswith("bundled:"):
-        from dms.data import bundled_clips
-        n = spec.partition(":")[2]
-        if n and not n.isdigit(): raise ValueError(f"--data {spec!r}: expected bundled or bundled:N with N the number of procedural clips")
-        return bundled_clips(n_procedural=int(n), seed=seed) if n else bundled_clips(seed=seed)
-    kind, sep, root = spec.partition(":")
-    if not sep or not root: raise ValueError(f"--data {spec!r}: expected 'bundled' or FORMAT:DIR with FORMAT one of humanml3d, motionx, aistpp, beat")
-    from dms import loaders
-    fns = {"humanml3d": "load_humanml3d", "motionx": "load_motionx", "aistpp": "load_aistpp", "beat": "load_beat"}
-    if kind not in fns: raise ValueError(f"--data {spec!r}: unknown format {kind!r}; expected one of {', '.join(fns)}")
-    fn = getattr(loaders, fns[kind])
-    return fn(root, split) if kind in ("humanml3d", "motionx") else fn(root)
-
-def train_part(part: str, data: str = "bundled", config: str = "tiny", out_dir=None, steps: int | None = None, seed: int = 0,
-               tokenizer_dir=None, resume: bool = True, progress: bool = True) -> dict:
-    "Train `part` (tokenizer, global, generator or evaluator) on `data` and save it to `out_dir`."
-    if out_dir is None: raise ValueError("out_dir is required: the folder to save the trained part in")
-    clips = load_dataset(data, "train", seed)
-    kw = dict(config=config, out_dir=out_dir, seed=seed, progress=progress)
-    if steps is not None: kw["steps"] = steps
-    if part == "tokenizer":
-        from dms.vqvae import train_tokenizer; return train_tokenizer(clips, resume=resume, **kw)
-    if part == "global":
-        from dms.global_motion import train_global; return train_global(clips, **kw)
-    if part == "generator":
-        from dms.generator_training import train_generator, token_windows
-        tok = WholeBodyTokenizer.load(Path(tokenizer_dir) if tokenizer_dir else pretrained_dir() / "tokenizer")
-        windows = token_windows(clips, tok, default_text_encoder(), window=30, stride=10)
-        train, held = windows.split(0.12, seed=seed)
-        res = train_generator(train, eval_dataset=held, **kw)
-        return {**{f"train_{k}": v for k, v in res.get("train", {}).items()}, **{f"heldout_{k}": v for k, v in res.get("heldout", {}).items()}}
-    if part == "evaluator":
-        from dms.evaluator import train_evaluator, evaluator_config
-        kw["config"] = evaluator_config(config) if isinstance(config, str) else config
-        model, hist = train_evaluator(clips, **kw)
-        return {"steps": len(hist) and hist[-1].get("step", 0), "loss": hist.last("loss"), "data_version": model.cfg.data_version}
-    raise ValueError(f"unknown part {part!r}; expected tokenizer, global, generator or evaluator")
-
-def describe_pretrained(path=None) -> str:
-    "A short, human-readable summary of a saved pipeline folder."
-    folder = pretrained_dir(path)
-    lines = [f"pipeline folder: {folder}"]
-    meta = folder / "pipeline.json"
-    if meta.exists():
-        m = json.loads(meta.read_text()); lines.append(f"  text encoder: {m.get('text_encoder')}, audio: {m.get('audio', {}).get('name')}")
-    for p in (*PARTS_DIRS, "evaluator"):
-        cfg = folder / p / "config.json"
-        if cfg.exists():
-            size = sum(f.stat().st_size for f in (folder / p).iterdir() if f.is_file())
-            lines.append(f"  {p}: {size / 1e6:.2f} MB ({', '.join(sorted(f.name for f in (folder / p).iterdir() if f.is_file()))})")
-    return "\n".join(lines)
-
-# %% ../nbs/10_pipeline.ipynb #2643d844
-def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20, max_texts: int | None = None, steps: int = 24,
-                      seconds: float | None = None, seed: int = 0, device=None, out=None, progress: bool = True,
-                      evaluator_dir=None, val_fraction: float = 0.15):
-    "Generate for every held-out caption `repeats` times and return the harness's `EvalTable` (also written to `out`)."
-    from dms.evaluator import load_evaluator
-    from dms.harness import evaluate
-    from dms.vqvae import split_names
-    from tqdm.auto import tqdm
-    pipe = DMS.from_pretrained(checkpoint, device=device)
-    folder = Path(evaluator_dir) if evaluator_dir else pretrained_dir(checkpoint) / "evaluator"
-    if not folder.is_dir(): raise FileNotFoundError(f"no evaluator at {folder}: train one with 'dms train evaluator --out {folder}'")
-    evaluator = load_evaluator(folder, text_encoder=pipe.text_encoder, device=device)
-    clips = load_dataset(data, "test", 0)
-    _, held = split_names([c.name for c in clips], val_fraction, 0)
-    test = [clips[i] for i in held][:max_texts] if max_texts else [clips[i] for i in held]
-    if len(test) < 3: raise ValueError(f"only {len(test)} held-out clips in {data!r}; the metrics need at least 3")
-
-    def generate_fn(texts, audios, lengths, run_seed):
-        out = []
-        for i, (t, a, s) in enumerate(tqdm(list(zip(texts, audios, lengths)), desc="generate", leave=False, disable=not progress)):
-            out.append(pipe(text=t, audio=a, seconds=seconds or max(s, 0.5), steps=steps, seed=run_seed * 10_000 + i).positions)
-        return out
-
-    table = evaluate(generate_fn, test, evaluator, repeats=repeats, name="dms", seed=seed, progress=progress)
-    table.notes.update(steps=steps, data=data, checkpoint=str(pretrained_dir(checkpoint)))
-    if out is not None:
-        out = Path(out)
-        from dms.core import atomic_write
-        with atomic_write(out, "w") as f:
-            f.write(json.dumps(table.to_dict(), indent=1) if out.suffix == ".json" else table.to_markdown() + "\n")
-    return table.to_markdown()
-
-# %% ../nbs/10_pipeline.ipynb #3b0b314b
-def assemble_pretrained(folder, text_encoder: str = "all-MiniLM-L6-v2", audio: AudioFeatures | None = None, **meta) -> Path:
-    "Write `pipeline.json` into a folder holding trained `tokenizer/`, `global/` and `generator/` parts."
-    from dms.core import atomic_write
-    import dms
-    folder = pretrained_dir(folder)
-    audio = audio or LibrosaFeatures()
-    info = dict(name="dms-tiny", dms_version=dms.__version__, text_encoder=text_encoder, audio=audio.settings(),
-                max_seconds=600.0, overlap=10, **meta)
-    with atomic_write(folder / "pipeline.json", "w") as f: json.dump(info, f, indent=1, default=str)
-    return folder
-
-def _metrics(folder: Path, part: str) -> dict:
-    p = folder / part / "metrics.json"
-    return json.loads(p.read_text()) if p.exists() else {}
-
-def _fmt(v):
-    return f"{v:.3g}" if isinstance(v, float) else str(v)
-
-def model_card(folder=None) -> str:
-    "A Markdown model card for a saved pipeline, built from its parts' `metrics.json` files."
-    folder = pretrained_dir(folder)
-    meta = json.loads((folder / "pipeline.json").read_text()) if (folder / "pipeline.json").exists() else {}
-    lines = [f"# {meta.get('name', 'dms pipeline')}", "",
-             f"Text encoder: `{meta.get('text_encoder')}` (frozen). Audio features: `{meta.get('audio', {}).get('name')}` "
-             f"({meta.get('audio', {}).get('n_mfcc', '?')} MFCC, 30 fps). Files: safetensors weights + JSON configs.", ""]
-    if meta.get("data"): lines += [f"Training data: {meta['data']}", ""]
-    if meta.get("commands"): lines += ["How it was made (from the repository root):", "", "```bash", *meta["commands"], "```", ""]
-    for part in ("tokenizer", "global", "generator", "evaluator"):
-        m = _metrics(folder, part)
-        if not (folder / part).is_dir(): continue
-        size = sum(f.stat().st_size for f in (folder / part).iterdir() if f.is_file()) / 1e6
-        lines.append(f"## {part} ({size:.2f} MB)")
-        scalars = {k: v for k, v in m.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
-        if scalars: lines += ["", "| metric | value |", "|---|---|"] + [f"| {k} | {_fmt(v)} |" for k, v in scalars.items()]
-        lines.append("")
-    if (folder / "evaluation.md").exists(): lines += ["## dms evaluate", "", (folder / "evaluation.md").read_text()]
-    return "\n".join(lines)

@@ -15,8 +15,8 @@ from .core import get_logger, module_device
 from .generator import STREAMS, MotionGenerator, Context, gumbel_sample, unpack_text
 
 # %% auto #0
-__all__ = ['cfg_logits', 'filter_logits', 'sample', 'window_starts', 'slice_audio', 'iter_long', 'sample_long', 'Span',
-           'TimelineText', 'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
+__all__ = ['cfg_logits', 'filter_logits', 'sample', 'window_starts', 'slice_audio', 'sample_window', 'iter_long', 'sample_long',
+           'Span', 'TimelineText', 'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
 
 # %% ../nbs/07_sampling.ipynb #8c00f1f4
 def cfg_logits(cond, uncond, scale: float):
@@ -144,36 +144,51 @@ def window_starts(num_tokens: int, window: int, overlap: int) -> list[tuple[int,
 
 # %% ../nbs/07_sampling.ipynb #1bca3d55
 def slice_audio(audio, start_s: float, end_s: float, audio_fps: float = 30.0):
-    "Frames of `audio (b, t, da)` / `(b, k, t, da)` covering seconds `[start_s, end_s)` (zero-padded past its end)."
+    "Frames of `audio (b, t, da)` / `(b, k, t, da)` covering seconds `[start_s, end_s)` (NaN = no audio past its end)."
     f0, f1 = int(round(start_s * audio_fps)), int(round(end_s * audio_fps))
     t = audio.shape[-2]
     piece = audio[..., min(f0, t):min(f1, t), :]
-    if piece.shape[-2] < f1 - f0: piece = F.pad(piece, (0, 0, 0, f1 - f0 - piece.shape[-2]))
+    # past the track's end there is no audio: NaN frames get the generator's learned null audio embedding
+    if piece.shape[-2] < f1 - f0: piece = F.pad(piece, (0, 0, 0, f1 - f0 - piece.shape[-2]), value=float("nan"))
     return piece
+
+# %% ../nbs/07_sampling.ipynb #4b433e0e
+def sample_window(model: MotionGenerator, start: int, end: int, prev=None, text=None, text_mask=None, audio=None,
+                  conditions=None, audio_fps: float = 30.0, motion_fps: float = 30.0, audio_start: int = 0,
+                  seed: int = 0, known=None, known_mask=None, batch_size: int | None = None, **sample_kw):
+    "Tokens `(b, end - start, k)` of the window `[start, end)`, its first tokens fixed to `prev = (prev_start, tokens)`."
+    sec, dev, K, n = model.cfg.downsample / motion_fps, module_device(model), model.cfg.num_streams, end - start
+    b = _batch_size(batch_size, unpack_text(text, text_mask)[0], audio, known)
+    kn = torch.zeros(b, n, K, dtype=torch.long, device=dev) if known is None else known.clone()
+    km = torch.zeros(b, n, K, dtype=torch.bool, device=dev) if known is None else known_mask.clone()
+    if prev is not None:                                                 # prime with the previous window's tail
+        p0, ptok = prev
+        lead = p0 + ptok.shape[1] - start
+        if not 0 <= lead <= n: raise ValueError(f"window [{start}, {end}) must start inside or right after the previous one "
+                                                f"[{p0}, {p0 + ptok.shape[1]})")
+        kn[:, :lead], km[:, :lead] = ptok[:, start - p0:], True
+    t, tm = conditions(start * sec, end * sec) if conditions is not None else (text, text_mask)
+    if isinstance(t, tuple): t, tm = t
+    off = audio_start / audio_fps                                       # `audio` may start later than token 0
+    a = None if audio is None else slice_audio(audio, start * sec - off, end * sec - off, audio_fps).to(dev)
+    return sample(model, n, text=t, text_mask=tm, audio=a, seed=seed, known=kn, known_mask=km, batch_size=b, **sample_kw)
 
 # %% ../nbs/07_sampling.ipynb #80eadf63
 def iter_long(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, audio=None, conditions=None,
               audio_fps: float = 30.0, motion_fps: float = 30.0, window: int | None = None, overlap: int = 10,
-              seed: int = 0, known=None, known_mask=None, batch_size: int | None = None, **sample_kw):
-    "Yield `(start, tokens (b, end - start', k))` per window: the tokens new in that window, in order."
+              seed: int = 0, known=None, known_mask=None, batch_size: int | None = None, spans=None, **sample_kw):
+    "Yield `(start, tokens (b, end - start', k))` per window (`window_starts`, or `spans`): the tokens new in it, in order."
     window = window or model.cfg.window
-    sec = model.cfg.downsample / motion_fps                      # seconds per token
     dev, K = module_device(model), model.cfg.num_streams
     b = _batch_size(batch_size, unpack_text(text, text_mask)[0], audio, known)
     if known is not None: known, known_mask = _known(known, known_mask, b, num_tokens, K, dev)
     prev = None
-    for w, (start, end) in enumerate(window_starts(int(num_tokens), window, overlap)):
-        kn = torch.zeros(b, end - start, K, dtype=torch.long, device=dev)
-        km = torch.zeros(b, end - start, K, dtype=torch.bool, device=dev)
-        if known is not None: kn, km = known[:, start:end].clone(), known_mask[:, start:end].clone()
-        lead = 0 if prev is None else min(overlap, end - start, prev.shape[1])
-        if lead: kn[:, :lead], km[:, :lead] = prev[:, -lead:], True        # prime with the previous window's tail
-        t, tm = conditions(start * sec, end * sec) if conditions is not None else (text, text_mask)
-        if isinstance(t, tuple): t, tm = t
-        a = None if audio is None else slice_audio(audio, start * sec, end * sec, audio_fps).to(dev)
-        out = sample(model, end - start, text=t, text_mask=tm, audio=a, seed=seed + w, known=kn, known_mask=km,
-                     batch_size=b, **sample_kw)
-        prev = out
+    for w, (start, end) in enumerate(spans if spans is not None else window_starts(int(num_tokens), window, overlap)):
+        kw = {} if known is None else dict(known=known[:, start:end], known_mask=known_mask[:, start:end])
+        out = sample_window(model, start, end, prev, text, text_mask, audio, conditions, audio_fps, motion_fps,
+                            seed=seed + w, batch_size=b, **kw, **sample_kw)
+        lead = 0 if prev is None else prev[0] + prev[1].shape[1] - start
+        prev = (start, out)
         yield start + lead, out[:, lead:]
 
 def sample_long(model: MotionGenerator, num_tokens: int, **kw) -> torch.Tensor:

@@ -4,6 +4,7 @@
 
 # %% ../nbs/04_text.ipynb #3e964a89
 from __future__ import annotations
+from fastcore.basics import patch
 import contextlib, hashlib, os, warnings
 from dataclasses import dataclass
 from functools import lru_cache
@@ -126,7 +127,8 @@ class HFTextEncoder(TextEncoder):
 
 # %% ../nbs/04_text.ipynb #a6988316
 @torch.no_grad()
-def _encode_chunk(self, texts):
+@patch
+def _encode_chunk(self: HFTextEncoder, texts):
     enc = self.tokenizer(texts, padding=True, truncation=True, max_length=self.max_length, return_tensors="pt")
     inputs = {"input_ids": enc["input_ids"], "attention_mask": enc["attention_mask"]}
     if self._takes_type_ids and "token_type_ids" in enc: inputs["token_type_ids"] = enc["token_type_ids"]
@@ -137,7 +139,8 @@ def _encode_chunk(self, texts):
     pooled = F.normalize(out.text_embeds.float(), dim=-1) if self.pooling == "native" else None  # (b, d_proj)
     return tokens, mask, pooled
 
-def _hf_encode(self, texts, batch_size: int = 64, allow_empty: bool = False) -> TextBatch:
+@patch
+def encode(self: HFTextEncoder, texts, batch_size: int = 64, allow_empty: bool = False) -> TextBatch:
     "Encode captions in chunks of `batch_size`; the result is padded to the longest caption."
     texts = check_texts(texts, allow_empty=allow_empty)
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
@@ -147,8 +150,6 @@ def _hf_encode(self, texts, batch_size: int = 64, allow_empty: bool = False) -> 
     chunks = [self._encode_chunk(texts[i:i + batch_size]) for i in range(0, len(texts), batch_size)]
     pooled = None if self.pooling == "mean" else [c[2] for c in chunks]
     return _pad_cat([c[0] for c in chunks], [c[1] for c in chunks], pooled)
-
-HFTextEncoder._encode_chunk, HFTextEncoder.encode = _encode_chunk, _hf_encode
 
 # %% ../nbs/04_text.ipynb #70fd10ce
 def _pad_cat(tokens: list[torch.Tensor], masks: list[torch.Tensor], pooled: list[torch.Tensor] | None = None) -> TextBatch:
@@ -279,7 +280,8 @@ class CachedTextEncoder(TextEncoder):
 
 # %% ../nbs/04_text.ipynb #5bd6a068
 @torch.no_grad()
-def _cached_encode(self, texts, batch_size: int = 64, allow_empty: bool = False) -> TextBatch:
+@patch
+def encode(self: CachedTextEncoder, texts, batch_size: int = 64, allow_empty: bool = False) -> TextBatch:
     texts = check_texts(texts, allow_empty=allow_empty)
     keys = [self._key(t) for t in texts]
     found = {}                                           # this call's entries; eviction cannot drop them
@@ -300,10 +302,9 @@ def _cached_encode(self, texts, batch_size: int = 64, allow_empty: bool = False)
                    [found[k]["pooled"][None] for k in keys])
     return out.to(getattr(self.encoder, "device", "cpu"))
 
-def _store(self, key: str, entry: dict):
+@patch
+def _store(self: CachedTextEncoder, key: str, entry: dict):
     if self.max_items is not None and len(self.memory) >= self.max_items: self.memory.pop(next(iter(self.memory)))
     self.memory[key] = entry
     if self.cache_dir is not None:
         with atomic_write(self.cache_dir / f"{key}.safetensors") as fh: fh.write(st_save(entry))
-
-CachedTextEncoder.encode, CachedTextEncoder._store = _cached_encode, _store

@@ -4,7 +4,7 @@
 
 # %% ../nbs/05b_train.ipynb #eb9f15fa
 from __future__ import annotations
-import contextlib, dataclasses, json, math, os, random
+import contextlib, dataclasses, json, math, os, random, signal, threading
 from dataclasses import dataclass
 from pathlib import Path
 import numpy as np
@@ -19,7 +19,7 @@ from .checkpoint import save_checkpoint, latest_checkpoint, load_checkpoint, con
 
 # %% auto #0
 __all__ = ['log', 'TrainConfig', 'cosine_with_warmup', 'History', 'get_rng_state', 'set_rng_state', 'DistInfo', 'dist_info',
-           'init_distributed', 'make_loader', 'to_device', 'fit']
+           'init_distributed', 'make_loader', 'to_device', 'TrainingStopped', 'stop_on_sigterm', 'fit']
 
 # %% ../nbs/05b_train.ipynb #c207b06b
 log = get_logger("train")
@@ -314,6 +314,31 @@ def _resume(ckpt_dir, model, opt, sched, scaler, batches, info, cfg) -> tuple[in
     if info.is_main: log.info("resumed from %s at step %d", path, state["step"])
     return int(state["step"]), History(state.get("history", [])), state.get("pending", {})
 
+# %% ../nbs/05b_train.ipynb #b4ef5932
+class TrainingStopped(Exception):
+    "Raised by `fit` after SIGTERM, once the step in flight is done; `checkpoint` is the folder to resume from (or None)."
+    def __init__(self, step: int, checkpoint=None):
+        self.step, self.checkpoint = int(step), checkpoint
+        how = (f"checkpoint in {checkpoint}; run the same command to resume" if checkpoint
+               else "no checkpoint folder was given, so this run cannot resume")
+        super().__init__(f"stopped by SIGTERM after step {step}: {how}")
+
+@contextlib.contextmanager
+def stop_on_sigterm():
+    "Within the block SIGTERM sets `flag['stop']` instead of ending the process (main thread only; a no-op elsewhere)."
+    flag = {"stop": False}
+    if threading.current_thread() is not threading.main_thread(): yield flag; return
+    old = signal.signal(signal.SIGTERM, lambda *_: flag.__setitem__("stop", True))
+    try: yield flag
+    finally: signal.signal(signal.SIGTERM, old)
+
+def _stop_requested(flag: dict, info: DistInfo, device) -> bool:
+    "True on every rank as soon as any rank got SIGTERM."
+    if info.world_size == 1: return flag["stop"]
+    t = torch.tensor([float(flag["stop"])], device=device)
+    dist.all_reduce(t, op=dist.ReduceOp.MAX)
+    return bool(t.item())
+
 # %% ../nbs/05b_train.ipynb #7e85045a
 def fit(model: torch.nn.Module, step_fn, data, cfg: TrainConfig, eval_fn=None, ckpt_dir=None, resume: bool = True,
         progress: bool = True, optimizer: torch.optim.Optimizer | None = None, stop_at: int | None = None) -> History:
@@ -323,12 +348,14 @@ def fit(model: torch.nn.Module, step_fn, data, cfg: TrainConfig, eval_fn=None, c
     own_group = not (dist.is_available() and dist.is_initialized())
     info = init_distributed()
     own_group = own_group and info.world_size > 1
-    try: return _fit(model, step_fn, data, cfg, eval_fn, ckpt_dir, resume, progress, optimizer, info, stop_at)
+    try:
+        with stop_on_sigterm() as flag:
+            return _fit(model, step_fn, data, cfg, eval_fn, ckpt_dir, resume, progress, optimizer, info, stop_at, flag)
     finally:
         if own_group: dist.destroy_process_group()
 
 # %% ../nbs/05b_train.ipynb #b887c9e8
-def _fit(model, step_fn, data, cfg, eval_fn, ckpt_dir, resume, progress, opt, info, stop_at) -> History:
+def _fit(model, step_fn, data, cfg, eval_fn, ckpt_dir, resume, progress, opt, info, stop_at, flag) -> History:
     device, amp_dtype = module_device(model), _amp_dtype(cfg.amp, module_device(model))
     seed_everything(cfg.seed + info.rank)
     opt = opt or _make_optimizer(model, cfg)
@@ -357,7 +384,10 @@ def _fit(model, step_fn, data, cfg, eval_fn, ckpt_dir, resume, progress, opt, in
             if info.is_main: log.info("step %d %s", step, {k: round(v, 5) for k, v in row.items() if k != "step"})
         if eval_fn is not None and ((cfg.eval_every and step % cfg.eval_every == 0) or last) and info.is_main:
             history.append(_run_eval(model, eval_fn, step))
-        if ckpt_dir and ((cfg.ckpt_every and step % cfg.ckpt_every == 0) or step == end):
+        stop = _stop_requested(flag, info, device)
+        if ckpt_dir and ((cfg.ckpt_every and step % cfg.ckpt_every == 0) or step == end or stop):
             _save(ckpt_dir, step, model, opt, sched, scaler, batches, history, pending, cfg, info)
+        if stop and step < end:   # SIGTERM: the checkpoint above is the one the next call resumes from
+            bar.close(); raise TrainingStopped(step, ckpt_dir)
     bar.close()
     return history

@@ -13,8 +13,8 @@ import numpy as np
 from .core import check_array, to_numpy, atomic_write
 
 # %% auto #0
-__all__ = ['PART_NAMES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets', 'Scene', 'render_png',
-           'render_frames', 'render_video', 'embed_video', 'scene_html', 'export_html', 'html_iframe',
+__all__ = ['PART_NAMES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets', 'offscreen_pyvista',
+           'blend_color', 'TubeFigure', 'Scene', 'render_png', 'render_frames', 'render_video', 'embed_video',
            'playback_controls', 'show']
 
 # %% ../nbs/09_viewer.ipynb #e2b10bbc
@@ -135,22 +135,23 @@ def lane_offsets(tracks: Sequence[Track], layout: str = "side", gap: float = 0.6
     return off
 
 # %% ../nbs/09_viewer.ipynb #667764f9
-def _pyvista():
+def offscreen_pyvista():
     "Import pyvista for off-screen EGL rendering (the env var only picks VTK's window class; set if unset)."
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
     return pv
 
-def _blend(color: str, to_white: float) -> tuple:
+def blend_color(color: str, to_white: float) -> tuple:
+    "RGB floats of `color` ('#rrggbb') blended `to_white` (0..1) towards white."
     c = np.array([int(color.lstrip("#")[i:i + 2], 16) / 255 for i in (0, 2, 4)])
     return tuple(float(x) for x in c + (1 - c) * to_white)
 
 # %% ../nbs/09_viewer.ipynb #5f2736d8
-class _Figure:
+class TubeFigure:
     "Tubes + spheres for one pose of one track, in three part colours; `set_pose` moves it in place."
     def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0):
         import vtk
-        pv = _pyvista()
+        pv = offscreen_pyvista()
         self.polys = []                        # (part joint ids, joint PolyData, bone PolyData)
         bones = track.bones
         for part in range(3):
@@ -163,13 +164,13 @@ class _Figure:
             if bone_pd is not None:
                 tube = vtk.vtkTubeFilter(); tube.SetInputData(bone_pd); tube.SetNumberOfSides(style.tube_sides)
                 tube.SetRadius(style.bone_radius[part] * scale); tube.CappingOn()
-                plotter.add_mesh(tube, color=_blend(style.part_colors[part], fade), smooth_shading=True)
+                plotter.add_mesh(tube, color=blend_color(style.part_colors[part], fade), smooth_shading=True)
             if joint_pd is not None:
                 sphere = vtk.vtkSphereSource(); sphere.SetRadius(style.joint_radius[part] * scale)
                 sphere.SetThetaResolution(style.sphere_resolution); sphere.SetPhiResolution(max(style.sphere_resolution - 2, 4))
                 glyph = vtk.vtkGlyph3D(); glyph.SetInputData(joint_pd); glyph.SetSourceConnection(sphere.GetOutputPort())
                 glyph.ScalingOff()
-                plotter.add_mesh(glyph, color=_blend(style.joint_colors[part], fade), smooth_shading=True)
+                plotter.add_mesh(glyph, color=blend_color(style.joint_colors[part], fade), smooth_shading=True)
             self.polys.append((jids, joint_pd, bone_pd))
 
     def set_pose(self, pose: np.ndarray):
@@ -183,9 +184,11 @@ class Scene:
     "An off-screen pyvista scene of one or more motions on a shared clock (see `render_png`/`render_video`)."
     def __init__(self, motions, skeleton=None, fps=None, names=None, size=(480, 480), layout="side",
                  camera="frame", trajectory=True, floor=True, ghosts=0, style: ViewStyle | None = None, labels=True,
-                 geometry: str = "vtk"):
+                 figure=None):
         if camera not in ("frame", "follow"): raise ValueError(f"camera must be 'frame' or 'follow', got {camera!r}")
-        if geometry not in ("vtk", "mesh"): raise ValueError(f"geometry must be 'vtk' or 'mesh', got {geometry!r}")
+        figure = TubeFigure if figure is None else figure   # a class: figure(plotter, track, style, scale) with set_pose
+        if not (isinstance(figure, type) and callable(getattr(figure, "set_pose", None))):
+            raise ValueError(f"figure must be a class with a set_pose method (like TubeFigure), got {figure!r}")
         size = tuple(int(s) for s in size)
         if len(size) != 2 or min(size) < 16: raise ValueError(f"size must be (width, height) >= 16 px, got {size}")
         self.style = style = style or ViewStyle()
@@ -193,7 +196,7 @@ class Scene:
         self.fps, self.clock = shared_clock(self.tracks, fps)                     # (n, k)
         self.offsets = lane_offsets(self.tracks, layout, style.lane_gap)         # (k, 3)
         self.camera_mode, self.size = camera, size
-        pv = _pyvista()
+        pv = offscreen_pyvista()
         self.plotter = p = pv.Plotter(off_screen=True, window_size=list(size))
         p.render_window.SetMultiSamples(int(style.multi_samples))
         p.set_background(style.background)
@@ -205,9 +208,7 @@ class Scene:
         if floor: self._add_floor(pv)
         if trajectory: self._add_trajectories(pv)
         if ghosts: self._add_ghosts(int(ghosts))
-        if geometry == "mesh": from dms.webscene import MeshFigure as fig_cls    # re-posable in the browser
-        else: fig_cls = _Figure
-        self.figures = [fig_cls(p, t, style, self.scale) for t in self.tracks]
+        self.figures = [figure(p, t, style, self.scale) for t in self.tracks]
         if labels and any(t.name for t in self.tracks): self._add_labels()
         self.set_frame(0)
 
@@ -240,7 +241,7 @@ class Scene:
     def _add_ghosts(self, k: int):
         for t, o in zip(self.tracks, self.offsets):
             for f in np.unique(np.linspace(0, t.num_frames - 1, k).round().astype(int)):
-                _Figure(self.plotter, t, self.style, self.scale, fade=self.style.ghost_fade).set_pose(t.positions[f] + o)
+                TubeFigure(self.plotter, t, self.style, self.scale, fade=self.style.ghost_fade).set_pose(t.positions[f] + o)
 
     def _add_labels(self):
         pts = [(o[0] + t.positions[..., 0].mean(), self.hi[1] + 0.25 * self.scale, o[2] + t.positions[..., 2].mean())
@@ -371,22 +372,6 @@ def embed_video(path, width: int | None = None):
     if path.suffix.lower() == ".gif": return Image(data=path.read_bytes(), format="gif", width=width)
     return Video(str(path), embed=True, width=width, mimetype="video/mp4",
                  html_attributes="controls loop autoplay muted playsinline")
-
-# %% ../nbs/09_viewer.ipynb #cd4fe3f0
-def scene_html(motions, **kw) -> str:
-    "The self-contained vtk.js page (a string) of `motions`; keywords as `dms.webscene.scene_html`."
-    from dms.webscene import scene_html as _scene_html
-    return _scene_html(motions, **kw)
-
-def export_html(motions, path, frame: int | None = None, ghosts: int | None = None, animate: bool = True, **kw) -> Path:
-    "Write the self-contained (by default animated) vtk.js page of `motions` to `path` (.html); return the path."
-    from dms.webscene import export_html as _export_html
-    return _export_html(motions, path, frame=frame, ghosts=ghosts, animate=animate, **kw)
-
-def html_iframe(page, height: int = 480, width: str = "100%"):
-    "IPython HTML embedding a vtk.js page (a path or an HTML string) in an `<iframe class='dms-scene' srcdoc=...>`."
-    from dms.webscene import html_iframe as _html_iframe
-    return _html_iframe(page, height=height, width=width)
 
 # %% ../nbs/09_viewer.ipynb #dcff8115
 def _live_kernel() -> bool:

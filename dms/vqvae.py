@@ -15,17 +15,23 @@ import torch.nn.functional as F
 from einops import rearrange
 from .core import check_tensor, module_device, get_logger, atomic_write
 from .skeleton import get_skeleton
+from .representation import FeatureLayout, drop_root_xz
+from fastcore.basics import patch
 
 # %% auto #0
-__all__ = ['PART_DIMS', 'PARTS', 'log', 'PRETRAINED', 'VQConfig', 'vq_config', 'sq_dists', 'kmeans', 'Quantizer',
-           'codebook_stats', 'ResBlock', 'res_stack', 'Encoder', 'Decoder', 'VQOutput', 'VQVAE', 'count_params',
-           'PartNormalizer', 'TokenizerConfig', 'tokenizer_config', 'WholeBodyTokenizer', 'tokenizer_step',
-           'clip_features', 'split_names', 'window_batches', 'reconstruction_metrics', 'train_tokenizer',
-           'load_tokenizer']
+__all__ = ['PARTS', 'PART_DIMS', 'PRESETS', 'log', 'PRETRAINED', 'VQConfig', 'check_preset', 'vq_config', 'sq_dists', 'kmeans',
+           'Quantizer', 'codebook_stats', 'ResBlock', 'res_stack', 'Encoder', 'Decoder', 'VQOutput', 'VQVAE',
+           'count_params', 'PartNormalizer', 'TokenizerConfig', 'tokenizer_config', 'WholeBodyTokenizer',
+           'tokenizer_step', 'clip_features', 'split_names', 'window_batches', 'reconstruction_metrics',
+           'train_tokenizer', 'load_tokenizer']
 
 # %% ../nbs/05_vqvae.ipynb #128db027
-PART_DIMS = dict(body=135, left_hand=90, right_hand=90)  # per-frame features of each part (gpvc, body without root xz)
-PARTS = tuple(PART_DIMS)
+PARTS = ("body", "left_hand", "right_hand")  # the three token streams, in this order
+def _vq_input_dim(part, codes="gpvc", skeleton="smplx52") -> int:
+    "Features per frame a part VQ-VAE sees: the part's block of the layout (the body without its root xz velocity)."
+    dim = FeatureLayout(skeleton, codes, part=part).dim
+    return drop_root_xz(np.zeros((1, dim), np.float32)).shape[-1] if part == "body" else dim
+PART_DIMS = {p: _vq_input_dim(p) for p in PARTS}  # gpvc on smplx52: body 135, hands 90 each
 
 @dataclass(frozen=True)
 class VQConfig:
@@ -40,7 +46,7 @@ class VQConfig:
     ema_decay: float = 0.8          # EMA decay of cluster sizes and sums (also used for dead-code counts)
     kmeans_init: bool = True        # Lloyd k-means on the first training batch
     kmeans_iters: int = 100         # Lloyd iterations of that init
-    dead_threshold: float = 10.0    # codes whose EMA count (vectors per batch) falls below this are replaced; 0: off
+    dead_threshold: float = 0.1     # an entry whose EMA count falls below this x N/K (N latents per batch) is re-drawn; 0: off
     affine: bool = True             # Huh et al. 2023 affine reparameterization of the codebook
     affine_batch_decay: float = 0.99  # running mean/var decay of encoder outputs
     affine_code_decay: float = 0.9  # running mean/var decay of the codebook entries
@@ -60,25 +66,39 @@ class VQConfig:
     def downsample(self) -> int: return 2 ** self.down_t
 
 # %% ../nbs/05_vqvae.ipynb #b5cc81f8
+PRESETS = ("tiny", "small", "paper", "large")  # one vocabulary for the tokenizer and the global predictor
+
+def check_preset(preset) -> str:
+    "`preset` if it names a preset, else a ValueError listing them (the paper's 'base' model is our 'paper')."
+    if preset not in PRESETS:
+        hint = " (the paper's base model is 'paper')" if preset == "base" else ""
+        raise ValueError(f"preset must be one of {PRESETS}{hint}, got {preset!r}")
+    return preset
+
 def _part_dim(part):
     if part not in PART_DIMS: raise ValueError(f"part must be one of {PARTS}, got {part!r}")
     return PART_DIMS[part]
 
 def vq_config(preset: str = "tiny", part: str = "body", **overrides) -> VQConfig:
-    "The `VQConfig` of `preset` ('tiny', 'paper', 'large') for `part` ('body', 'left_hand', 'right_hand')."
+    "The `VQConfig` of `preset` (one of `PRESETS`) for `part` ('body', 'left_hand', 'right_hand')."
     body = part == "body"
     presets = dict(
-        tiny=dict(width=64, depth=2, code_dim=32 if body else 16, num_codes=128, dead_threshold=1.0, kmeans_iters=25),
+        tiny=dict(width=64, depth=2, code_dim=32 if body else 16, num_codes=128, kmeans_iters=25),
+        small=dict(width=128, depth=3, code_dim=64 if body else 32, num_codes=256, kmeans_iters=50),
         paper=dict(width=768, depth=8 if body else 3, code_dim=512 if body else 256, num_codes=512),
         large=dict(width=1024, depth=12 if body else 4, code_dim=512 if body else 256, num_codes=1024))
-    if preset not in presets: raise ValueError(f"preset must be one of {tuple(presets)}, got {preset!r}")
-    kw = dict(input_dim=_part_dim(part), beta=0.25 if body else 0.02, recon_weight=2.0 if body else 1.0, **presets[preset])
+    kw = dict(input_dim=_part_dim(part), beta=0.25 if body else 0.02, recon_weight=2.0 if body else 1.0, **presets[check_preset(preset)])
     return VQConfig(**{**kw, **overrides})
 
 # %% ../nbs/05_vqvae.ipynb #faf6a98a
-VQConfig.tiny = classmethod(lambda cls, part="body", **kw: vq_config("tiny", part, **kw))
-VQConfig.paper = classmethod(lambda cls, part="body", **kw: vq_config("paper", part, **kw))
-VQConfig.large = classmethod(lambda cls, part="body", **kw: vq_config("large", part, **kw))
+@patch(cls_method=True)
+def tiny(cls: VQConfig, part="body", **kw): return vq_config("tiny", part, **kw)
+@patch(cls_method=True)
+def small(cls: VQConfig, part="body", **kw): return vq_config("small", part, **kw)
+@patch(cls_method=True)
+def paper(cls: VQConfig, part="body", **kw): return vq_config("paper", part, **kw)
+@patch(cls_method=True)
+def large(cls: VQConfig, part="body", **kw): return vq_config("large", part, **kw)
 
 # %% ../nbs/05_vqvae.ipynb #92c3b2ef
 def sq_dists(x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
@@ -116,11 +136,17 @@ class Quantizer(nn.Module):
         self.register_buffer("initted", torch.tensor(False))      # first-batch setup done
         self.register_buffer("steps", torch.tensor(0))           # training forwards seen (for alternation)
 
+    def _scale(self) -> torch.Tensor: return ((self.z_var + 1e-5) / (self.c_var + 1e-5)).sqrt()  # (d,) sigma_z / sigma_c
+
     def codebook(self) -> torch.Tensor:
         "The codebook used for lookup (affinely reparameterized if `cfg.affine`) -> (c, d)."
         if not self.cfg.affine: return self.embed
-        scale = ((self.z_var + 1e-5) / (self.c_var + 1e-5)).sqrt()  # (d,) new tensors: later in-place stat updates are safe
-        return (self.embed - self.c_mean.clone()) * scale + self.z_mean.clone()
+        return (self.embed - self.c_mean.clone()) * self._scale() + self.z_mean.clone()  # new tensors: later in-place stat updates are safe
+
+    def to_raw(self, x: torch.Tensor) -> torch.Tensor:
+        "Inverse of the map `codebook()` applies: lookup-space vectors (..., d) -> raw `embed` coordinates."
+        if not self.cfg.affine: return x
+        return (x - self.z_mean) / self._scale() + self.c_mean
 
     @torch.no_grad()
     def lookup(self, z: torch.Tensor) -> torch.Tensor:
@@ -129,56 +155,64 @@ class Quantizer(nn.Module):
         return sq_dists(flat, self.codebook()).argmin(-1).reshape(z.shape[:-1])
 
 # %% ../nbs/05_vqvae.ipynb #98b4d737
+@patch
 @torch.no_grad()
-def _first_batch(self, flat):
+def _first_batch(self: Quantizer, flat):
     cfg = self.cfg
+    self.z_mean.copy_(flat.mean(0)); self.z_var.copy_(flat.var(0, unbiased=False))
     if cfg.kmeans_init:
         c, counts = kmeans(flat, cfg.num_codes, cfg.kmeans_iters)
         self.embed.data.copy_(c); self.cluster_size.copy_(counts.float())
-    else:
-        self.cluster_size.fill_(max(cfg.dead_threshold, 1.0))  # give the random init a chance before it counts as dead
+    else:  # give the random init a chance (the expected count) before it counts as dead
+        self.cluster_size.fill_(flat.shape[0] / cfg.num_codes)
+    if cfg.codebook == "ema":  # entries standardized by the encoder statistics (mu_c = 0, sigma_c = 1), see above
+        self.c_mean.zero_(); self.c_var.fill_(1.0)
+        if cfg.kmeans_init: self.embed.data.copy_(self.to_raw(self.embed))  # lookup entries = the k-means centroids
+    else: self.c_mean.copy_(self.embed.mean(0)); self.c_var.copy_(self.embed.var(0, unbiased=False))
     self.embed_sum.copy_(self.embed * self.cluster_size[:, None])
-    self.z_mean.copy_(flat.mean(0)); self.z_var.copy_(flat.var(0, unbiased=False))
-    self.c_mean.copy_(self.embed.mean(0)); self.c_var.copy_(self.embed.var(0, unbiased=False))
     self.initted.fill_(True)
 
+@patch
 @torch.no_grad()
-def _update_stats(self, flat):
+def _update_stats(self: Quantizer, flat):
     db, dc = self.cfg.affine_batch_decay, self.cfg.affine_code_decay
     self.z_mean.lerp_(flat.mean(0), 1 - db); self.z_var.lerp_(flat.var(0, unbiased=False), 1 - db)
-    self.c_mean.lerp_(self.embed.mean(0), 1 - dc); self.c_var.lerp_(self.embed.var(0, unbiased=False), 1 - dc)
+    if self.cfg.codebook == "grad":  # the EMA codebook keeps mu_c = 0, sigma_c = 1
+        self.c_mean.lerp_(self.embed.mean(0), 1 - dc); self.c_var.lerp_(self.embed.var(0, unbiased=False), 1 - dc)
 
+@patch
 @torch.no_grad()
-def _update_counts(self, flat, codes, move_entries: bool):
+def _update_counts(self: Quantizer, flat, codes, move_entries: bool):
     d = self.cfg.ema_decay
     counts = torch.bincount(codes, minlength=self.cfg.num_codes).float()  # (c,)
     self.cluster_size.mul_(d).add_(counts, alpha=1 - d)
-    if move_entries:  # EMA codebook: entries follow the means of their vectors (in encoder-output space)
-        sums = torch.zeros_like(self.embed_sum).index_add_(0, codes, flat)  # (c, d)
+    if move_entries:  # EMA codebook: lookup entries follow the means of their vectors (sums in raw coordinates)
+        sums = torch.zeros_like(self.embed_sum).index_add_(0, codes, self.to_raw(flat))  # (c, d)
         self.embed_sum.mul_(d).add_(sums, alpha=1 - d)
         live = self.cluster_size > 1e-3
         self.embed.data[live] = self.embed_sum[live] / self.cluster_size[live, None]
 
-Quantizer._first_batch, Quantizer._update_stats, Quantizer._update_counts = _first_batch, _update_stats, _update_counts
-
 # %% ../nbs/05_vqvae.ipynb #9f68d975
+@patch
+def dead_count(self: Quantizer, n_latents: int) -> float:
+    "The EMA count below which an entry is dead, for a batch of `n_latents` latents: `dead_threshold` x N / K."
+    return self.cfg.dead_threshold * n_latents / self.cfg.num_codes
+
+@patch
 @torch.no_grad()
-def _replace_dead(self, flat) -> int:
-    thr = self.cfg.dead_threshold
-    if thr <= 0: return 0
-    dead = (self.cluster_size < thr).nonzero().squeeze(-1)
+def _replace_dead(self: Quantizer, flat) -> int:
+    if self.cfg.dead_threshold <= 0: return 0
+    dead = (self.cluster_size < self.dead_count(flat.shape[0])).nonzero().squeeze(-1)
     n = dead.numel()
     if n == 0: return 0
     pick = torch.randperm(flat.shape[0], device=flat.device)[:n] if flat.shape[0] >= n else torch.randint(flat.shape[0], (n,), device=flat.device)
-    new = flat[pick]  # (n_dead, d)
-    if self.cfg.affine:  # inverse of c' = (c - mu_c) * s + mu_z
-        new = (new - self.z_mean) * ((self.c_var + 1e-5) / (self.z_var + 1e-5)).sqrt() + self.c_mean
+    new = self.to_raw(flat[pick])  # (n_dead, d): lookup entries land on batch vectors
+    # counts restart between 1 and 3 x N/K: a few steps' grace, and timers out of step so they do not all expire at once
+    restart = flat.shape[0] / self.cfg.num_codes * (1 + 2 * torch.rand(n, device=flat.device))  # (n_dead,)
     self.embed.data[dead] = new
-    self.cluster_size[dead] = thr
-    self.embed_sum[dead] = new * thr
+    self.cluster_size[dead] = restart
+    self.embed_sum[dead] = new * restart[:, None]
     return n
-
-Quantizer._replace_dead = _replace_dead
 
 # %% ../nbs/05_vqvae.ipynb #a39b29bd
 def codebook_stats(codes: torch.Tensor, num_codes: int) -> dict:
@@ -188,12 +222,14 @@ def codebook_stats(codes: torch.Tensor, num_codes: int) -> dict:
     ent = -(p[p > 0] * p[p > 0].log()).sum()
     return dict(usage=float((p > 0).float().mean()), perplexity=float(ent.exp()))
 
-def _forward(self, z: torch.Tensor):
+@patch
+def forward(self: Quantizer, z: torch.Tensor):
     "Quantize `z` (b, n, d) -> (z_q straight-through (b, n, d), codes (b, n), losses dict, stats dict)."
     with torch.autocast(z.device.type, enabled=False):  # distances, k-means and statistics stay in float32 under AMP
         return self._quantize(z.float())
 
-def _quantize(self, z: torch.Tensor):
+@patch
+def _quantize(self: Quantizer, z: torch.Tensor):
     cfg, b = self.cfg, z.shape[0]
     flat = rearrange(z, "b n d -> (b n) d")
     phase = int(self.steps) % 2 if (self.training and cfg.alternate) else -1  # 0 encoder step, 1 codebook step
@@ -216,13 +252,12 @@ def _quantize(self, z: torch.Tensor):
     # updates (training only): counts / EMA entries, then dead codes
     if self.training:
         self._update_counts(flat.detach(), codes, move_entries=cfg.codebook == "ema" and phase != 0)
-        stats["dead"] = float((self.cluster_size < cfg.dead_threshold).sum()) if cfg.dead_threshold > 0 else 0.0
+        stats["dead"] = float((self.cluster_size < self.dead_count(flat.shape[0])).sum()) if cfg.dead_threshold > 0 else 0.0
         stats["replaced"] = float(self._replace_dead(flat.detach()))
+        stats["reset_frac"] = stats["replaced"] / cfg.num_codes  # fraction of the codebook re-drawn this step
         self.steps += 1
     out = rearrange(out, "(b n) d -> b n d", b=b)
     return out, codes.reshape(b, -1), dict(commit=commit, codebook=cbl), stats
-
-Quantizer.forward, Quantizer._quantize = _forward, _quantize
 
 # %% ../nbs/05_vqvae.ipynb #2235b2a6
 class ResBlock(nn.Module):
@@ -371,17 +406,21 @@ class WholeBodyTokenizer(nn.Module):
     def downsample(self) -> int: return self.body.cfg.downsample
 
 # %% ../nbs/05_vqvae.ipynb #b6b1d3a8
-def _norm(self, p, x): return (x - getattr(self, f"mean_{p}")) / getattr(self, f"std_{p}")
-def _denorm(self, p, x): return x * getattr(self, f"std_{p}") + getattr(self, f"mean_{p}")
+@patch
+def _norm(self: WholeBodyTokenizer, p, x): return (x - getattr(self, f"mean_{p}")) / getattr(self, f"std_{p}")
+@patch
+def _denorm(self: WholeBodyTokenizer, p, x): return x * getattr(self, f"std_{p}") + getattr(self, f"mean_{p}")
 
-def _parts_in(self, features: torch.Tensor) -> dict:
+@patch
+def parts_in(self: WholeBodyTokenizer, features: torch.Tensor) -> dict:
     "Raw features (b, t, D) -> normalized part inputs of the VQ-VAEs (body without root xz)."
     parts = split_parts(features, self.config.codes, self.config.skeleton)
     parts = {p: self._norm(p, x) for p, x in parts.items()}
     parts["body"] = drop_root_xz(parts["body"])  # (b, t, 135)
     return parts
 
-def _parts_out(self, parts: dict) -> torch.Tensor:
+@patch
+def parts_out(self: WholeBodyTokenizer, parts: dict) -> torch.Tensor:
     "Normalized VQ-VAE outputs -> raw features (b, t, D) with root xz velocity 0."
     body = parts["body"]
     parts = dict(parts, body=insert_root_xz(body, body.new_zeros(body.shape[:-1] + (2,))))
@@ -390,11 +429,9 @@ def _parts_out(self, parts: dict) -> torch.Tensor:
     out[..., xz] = 0.0
     return out
 
-WholeBodyTokenizer._norm, WholeBodyTokenizer._denorm = _norm, _denorm
-WholeBodyTokenizer.parts_in, WholeBodyTokenizer.parts_out = _parts_in, _parts_out
-
 # %% ../nbs/05_vqvae.ipynb #22005861
-def _check_features(self, features, name="features"):
+@patch
+def _check_features(self: WholeBodyTokenizer, features, name="features"):
     check_tensor(features, name, ndim=3)
     if features.shape[-1] != self.layout.dim:
         raise ValueError(f"{name} must have shape (b, t, {self.layout.dim}) for codes {self.config.codes!r}, got {tuple(features.shape)}")
@@ -402,23 +439,24 @@ def _check_features(self, features, name="features"):
     pad = -features.shape[1] % self.downsample
     return torch.cat([features, features[:, -1:].expand(-1, pad, -1)], 1) if pad else features
 
+@patch
 @torch.no_grad()
-def _encode(self, features: torch.Tensor) -> torch.Tensor:
+def encode(self: WholeBodyTokenizer, features: torch.Tensor) -> torch.Tensor:
     "Raw features (b, t, D) -> codes (b, ceil(t/4), 3) long. Never changes the model."
     parts = self.parts_in(self._check_features(features))
     return torch.stack([self.vqvaes[p].encode(parts[p]) for p in PARTS], -1)  # (b, n, k)
 
+@patch
 @torch.no_grad()
-def _decode(self, codes: torch.Tensor) -> torch.Tensor:
+def decode(self: WholeBodyTokenizer, codes: torch.Tensor) -> torch.Tensor:
     "Codes (b, n, 3) -> raw features (b, 4n, D) with root xz velocity 0 (fill it with the global motion predictor). No autograd graph."
     check_tensor(codes, "codes", ndim=3)
     if codes.shape[-1] != len(PARTS): raise ValueError(f"codes must have shape (b, n, {len(PARTS)}), got {tuple(codes.shape)}")
     return self.parts_out({p: self.vqvaes[p].decode(codes[..., i]) for i, p in enumerate(PARTS)})
 
-WholeBodyTokenizer._check_features, WholeBodyTokenizer.encode, WholeBodyTokenizer.decode = _check_features, _encode, _decode
-
 # %% ../nbs/05_vqvae.ipynb #7afb6d7b
-def _training_step(self, features: torch.Tensor) -> dict:
+@patch
+def training_step(self: WholeBodyTokenizer, features: torch.Tensor) -> dict:
     "One batch of raw windows (b, t, D) -> {'loss': tensor, '<part>_<stat>': float, ...}."
     parts = self.parts_in(self._check_features(features))
     logs, loss = {}, 0.0
@@ -432,24 +470,22 @@ def tokenizer_step(model: WholeBodyTokenizer, batch) -> dict:
     "The `step_fn` for `dms.train.fit`."
     return model.training_step(batch)
 
-WholeBodyTokenizer.training_step = _training_step
-
-@classmethod
-def _from_config(cls, cfg: TokenizerConfig, normalizer: PartNormalizer):
+@patch(cls_method=True)
+def from_config(cls: WholeBodyTokenizer, cfg: TokenizerConfig, normalizer: PartNormalizer):
     return cls(VQVAE(cfg.body), VQVAE(cfg.left_hand), VQVAE(cfg.right_hand), normalizer, cfg.codes, cfg.skeleton)
-WholeBodyTokenizer.from_config = _from_config
 
 # %% ../nbs/05_vqvae.ipynb #f990a8e3
 from .checkpoint import save_model, verify_dir, read_json, config_from_dict, load_tensors, CheckpointError
 
-def _save(self, folder) -> Path:
+@patch
+def save(self: WholeBodyTokenizer, folder) -> Path:
     "Write the tokenizer to `folder` (created if missing)."
     folder = save_model(folder, self, self.config, kind_detail="WholeBodyTokenizer")
     self.normalizer.save(folder)
     return folder
 
-@classmethod
-def _load(cls, folder, device=None) -> "WholeBodyTokenizer":
+@patch(cls_method=True)
+def load(cls: WholeBodyTokenizer, folder, device=None) -> "WholeBodyTokenizer":
     "Read a tokenizer written by `save` (eval mode)."
     folder = Path(folder)
     verify_dir(folder)
@@ -462,24 +498,32 @@ def _load(cls, folder, device=None) -> "WholeBodyTokenizer":
     except RuntimeError as e: raise CheckpointError(f"weights in {folder / 'model.safetensors'} do not fit its config.json: {e}") from e
     return model.to(device).eval() if device is not None else model.eval()
 
-WholeBodyTokenizer.save, WholeBodyTokenizer.load = _save, _load
-
 # %% ../nbs/05_vqvae.ipynb #f68dbaa5
 from .representation import motion_features, features_to_positions
 
+def _item_features(item, i, codes, skeleton, dim):
+    "One dataset item -> (float32 (T, D) features, name): a record's features in this layout, else its positions."
+    name = str(getattr(item, "name", f"clip{i}"))
+    if not (hasattr(item, "features") or hasattr(item, "positions")):  # a bare feature array
+        f = np.asarray(item, np.float32)
+        if f.ndim != 2 or f.shape[1] != dim: raise ValueError(f"dataset item {i} must be a clip or a (T, {dim}) feature array, got shape {f.shape}")
+        return f, f"clip{i}"
+    feats, pos = getattr(item, "features", None), getattr(item, "positions", None)
+    if feats is not None and np.ndim(feats) == 2 and np.shape(feats)[1] == dim: return np.asarray(feats, np.float32), name
+    if pos is not None:
+        on = getattr(item, "skeleton", skeleton)
+        if on != skeleton: raise ValueError(f"dataset item {i} ({name!r}) has positions on skeleton {on!r} and no (T, {dim}) features; expected {skeleton!r}")
+        return motion_features(pos, codes, skeleton), name
+    got = f"features of shape {np.shape(feats)}" if feats is not None else "no features"
+    raise ValueError(f"dataset item {i} ({name!r}) has {got} and no positions: expected (T, {dim}) features for codes "
+                     f"{codes!r} on {skeleton!r}, or (T, J, 3) positions")
+
 def clip_features(dataset, codes: str = "gpvc", skeleton: str = "smplx52") -> tuple[list, list]:
-    "Clips (with `.positions`, `.name`) or raw feature arrays (T, D) -> (list of float32 (T, D) features, names)."
-    feats, names = [], []
+    "Clips or records (`.features` in this layout or `.positions`, `.name`) or raw feature arrays (T, D) -> (list of float32 (T, D) features, names)."
     dim = FeatureLayout(skeleton, codes).dim
-    for i, item in enumerate(dataset):
-        if hasattr(item, "positions"):
-            feats.append(motion_features(item.positions, codes, skeleton)); names.append(str(getattr(item, "name", f"clip{i}")))
-        else:
-            f = np.asarray(item, np.float32)
-            if f.ndim != 2 or f.shape[1] != dim: raise ValueError(f"dataset item {i} must be a clip or a (T, {dim}) feature array, got shape {f.shape}")
-            feats.append(f); names.append(f"clip{i}")
-    if not feats: raise ValueError("dataset is empty: expected clips or feature arrays")
-    return feats, names
+    out = [_item_features(item, i, codes, skeleton, dim) for i, item in enumerate(dataset)]
+    if not out: raise ValueError("dataset is empty: expected clips or feature arrays")
+    return [f for f, _ in out], [n for _, n in out]
 
 def split_names(names: list, val_fraction: float = 0.15, seed: int = 0) -> tuple[list, list]:
     "Indices (train, val) holding out whole clips; `a` and `a~mirror` always land on the same side."

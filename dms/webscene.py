@@ -9,7 +9,7 @@ import io, math, base64
 from pathlib import Path
 import numpy as np
 from .core import atomic_write
-from .viewer import Track, ViewStyle, Scene, _pyvista, _blend
+from .viewer import Track, ViewStyle, Scene, TubeFigure, offscreen_pyvista, blend_color
 
 # %% auto #0
 __all__ = ['MeshFigure', 'vtkjs_scene', 'scene_html', 'export_html', 'html_iframe']
@@ -37,7 +37,7 @@ def _prism_faces(n_bones: int, sides: int) -> np.ndarray:
 class MeshFigure:
     "One PolyData per part (prisms + spheres, fixed topology) for one track; `set_pose` recomputes the vertices."
     def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0):
-        pv = _pyvista()
+        pv = offscreen_pyvista()
         self.parts, self.sides = [], max(3, style.tube_sides - 2)
         sphere = pv.Sphere(radius=1.0, theta_resolution=8, phi_resolution=6)
         self.sphere_pts, sphere_faces = np.asarray(sphere.points, np.float64), np.asarray(sphere.faces)   # (v, 3)
@@ -54,7 +54,7 @@ class MeshFigure:
             faces = np.concatenate([_prism_faces(len(pb), self.sides), sph.ravel()]).astype(np.int64)
             info = dict(part=part, bones=pb, joints=jids, bone_radius=rb, joint_radius=rj)
             mesh = pv.PolyData(self._vertices(info, np.zeros((track.num_joints, 3))), faces=faces)
-            plotter.add_mesh(mesh, color=_blend(style.part_colors[part], fade), smooth_shading=False)
+            plotter.add_mesh(mesh, color=blend_color(style.part_colors[part], fade), smooth_shading=False)
             self.parts.append((info, mesh))
 
     def _vertices(self, info, pose) -> np.ndarray:
@@ -68,7 +68,7 @@ class MeshFigure:
 
 # %% ../nbs/09b_webscene.ipynb #573f39b8
 _PLAYER_JS = """
-<!-- dms-player: animates the figures; see dms.viewer.scene_html -->
+<!-- dms-player: animates the figures; see dms.webscene.scene_html -->
 <script>
 (function () {
   const D = __PAYLOAD__;
@@ -81,7 +81,7 @@ _PLAYER_JS = """
     for (let i = 0; i < J * 3; i++) out[i] = t.pos[o + i] * D.scale + D.center[i % 3];
     return out;
   }
-  function vertices(p, part, out) {   // mirrors MeshFigure._vertices / _rings in dms.viewer
+  function vertices(p, part, out) {   // mirrors MeshFigure._vertices / _rings in dms.webscene
     let w = 0; const B = part.bones, r = part.rb;
     for (let i = 0; i < B.length; i += 2) {
       const a = 3 * B[i], b = 3 * B[i + 1];
@@ -202,7 +202,7 @@ def scene_html(motions, frame: int | None = None, ghosts: int | None = None, siz
     from trame_vtk.tools.vtksz2html import write_html
     scene_kw.setdefault("labels", False)                  # 2D labels are not exported to vtk.js
     ghosts = (0 if animate else 5) if ghosts is None else ghosts
-    with Scene(motions, skeleton=skeleton, size=size, ghosts=ghosts, geometry="mesh" if animate else "vtk", **scene_kw) as sc:
+    with Scene(motions, skeleton=skeleton, size=size, ghosts=ghosts, figure=MeshFigure if animate else TubeFigure, **scene_kw) as sc:
         sc.set_frame(sc.num_frames // 2 if frame is None else int(frame))
         sc.plotter.render()
         data = vtkjs_scene(sc.plotter)

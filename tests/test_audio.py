@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st, HealthCheck
 
 from dms.audio import (AudioFeatures, LibrosaFeatures, EncodecFeatures, ClapFeatures, load_audio, prepare_wave,
                        synth_beat_track, click_track, beat_times, natural_frames, fit_frames, resample_frames,
-                       load_encodec, load_clap, tiny_clap, tiny_encodec, get_audio_features)
+                       load_encodec, load_clap, tiny_clap, tiny_encodec, get_audio_features, fit_audio_stats)
 
 torch.set_num_threads(1)
 
@@ -325,3 +325,37 @@ def test_clap_tiny():
         load_clap("/no/such/clap")
     with pytest.raises(ValueError, match="window_s must be in"):
         ClapFeatures(*tiny_clap(), window_s=12.0)
+
+
+# ---------------------------------------------------------------- statistics for the generator (issue 15 item 3)
+def test_audio_stats_of_librosa_features(lib):
+    "Fitted on beat tracks, MFCC channels become unit scale; onset-peak and beat flags stay 0/1 (mean 0, std 1)."
+    feats = [lib(synth_beat_track(bpm=bpm, seconds=4.0, seed=s), 22050) for s, bpm in enumerate((90, 120, 150))]
+    mean, std = fit_audio_stats(feats)
+    mfcc, flags = lib.slices["mfcc"], np.r_[lib.slices["peak"], lib.slices["beat"]]
+    assert std[mfcc].max() > 10                                        # raw MFCCs are far from unit scale
+    z = (np.concatenate(feats) - mean) / std
+    np.testing.assert_allclose(z[:, mfcc].std(0), 1.0, atol=1e-3)
+    np.testing.assert_allclose(z[:, mfcc].mean(0), 0.0, atol=1e-3)
+    assert (mean[flags] == 0).all() and (std[flags] == 1).all()
+    assert set(np.unique(z[:, flags])) <= {0.0, 1.0}
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(2, 50), d=st.integers(1, 6), seed=st.integers(0, 10**6), scale=st.floats(0.1, 1e3))
+def test_property_audio_stats_standardize(n, d, seed, scale):
+    rng = np.random.default_rng(seed)   # float32 statistics: channels spread >= 0.1 around 5 keep 1e-3 precision
+    x = rng.normal(5.0, scale, (n, d))
+    valid = rng.random(n) < 0.7; valid[:2] = True
+    mean, std = fit_audio_stats([x], [valid])
+    assert mean.shape == std.shape == (d,) and (std > 0).all()
+    z = (x[valid] - mean) / std
+    spread = x[valid].std(0) >= 1e-6                                   # constant channels are left as they are
+    np.testing.assert_allclose(z.mean(0)[spread], 0.0, atol=1e-3)
+    np.testing.assert_allclose(z.std(0)[spread], 1.0, atol=1e-2)
+
+
+def test_audio_stats_bad_input():
+    with pytest.raises(ValueError, match="non-empty list"): fit_audio_stats([np.zeros((3, 2)), np.zeros((3, 4))])
+    with pytest.raises(ValueError, match="finite valid frames"): fit_audio_stats([np.zeros((3, 2))], [np.zeros(3, bool)])
+    with pytest.raises(ValueError, match="finite valid frames"): fit_audio_stats([np.full((3, 2), np.nan)])

@@ -56,7 +56,12 @@ def test_bvh_and_json_outputs_reread(ckpt, tmp_path):
     assert run("render", tmp_path / "m.npy", "--out", tmp_path / "m.json") == 0
     pos = np.load(tmp_path / "m.npy")
     back = read_bvh(tmp_path / "m.bvh").positions_of(get_skeleton("smplx52").joint_names)
-    assert np.abs(back - pos).max() < 1e-3                                     # within 1 mm
+    # the BVH is rotation-only on the clip's own rest pose: it re-reads as the clip on fixed bone lengths (FK of IK)
+    from dms.ik import fit_skeleton, rest_offsets, natural_rest
+    fixed = fit_skeleton(pos, "smplx52", rest_offsets(pos, "smplx52", natural_rest("smplx52")))
+    assert np.abs(back - fixed).max() < 1e-3                                   # within 1 mm
+    assert run("render", tmp_path / "m.npy", "--out", tmp_path / "m_mixamo.bvh", "--rig", "mixamo") == 0
+    assert "mixamorig:Hips" in (tmp_path / "m_mixamo.bvh").read_text()
     assert np.allclose(np.array(json.loads((tmp_path / "m.json").read_text())["positions"]), pos, atol=1e-4)
 
 def test_demo_writes_four_files(ckpt, tmp_path):
@@ -90,3 +95,45 @@ def test_console_script_help():
     exe = shutil.which("dms") or str(Path(sys.executable).parent / "dms")      # the installed console script
     r = subprocess.run([exe, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "generate" in r.stdout and "demo" in r.stdout
+
+
+def test_help_does_not_import_torch():
+    "`dms --help` stays fast: the CLI module imports nothing heavy until a command runs."
+    code = "import sys, dms.cli; dms.cli.build_parser().format_help(); print('torch' in sys.modules)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "False", r.stderr
+
+
+def test_train_help_explains_recipes(capsys):
+    with pytest.raises(SystemExit): main(["train", "--help"])
+    out = capsys.readouterr().out
+    for s in ("--config", "--set KEY=VALUE", "bundled", "paper", "tiny, small, large", "examples:", "dms train all", "SIGTERM"):
+        assert s in out, s
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    "`dms train all` at toy size: every part, 30 steps, on the bundled data's train split."
+    root = tmp_path_factory.mktemp("trained") / "m"
+    sets = ["batch_size=8", "tokenizer.window=32", "global.window=32", "evaluator.max_frames=60", "evaluator.min_frames=20"]
+    assert run("train", "all", "--config", "tiny", "--data", "bundled:4", "--steps", 30, *[a for s in sets for a in ("--set", s)],
+               "--quiet", "--out", root) == 0
+    return root
+
+
+def test_train_all_makes_a_pipeline_folder(trained, tmp_path):
+    assert sorted(p.name for p in trained.iterdir()) == ["evaluator", "generator", "global", "pipeline.json", "tokenizer"]
+    meta = json.loads((trained / "pipeline.json").read_text())
+    assert sorted(meta["parts"]) == ["evaluator", "generator", "global", "tokenizer"] and meta["recipe"] == "tiny"
+    assert all(json.loads((trained / p / "recipe.json").read_text())["train"]["steps"] == 30 for p in meta["parts"])
+    out = tmp_path / "m.npy"
+    assert run("generate", "--checkpoint", trained, "--text", "a person walks", "--seconds", 1, "--steps", 2, "--quiet", "--out", out) == 0
+    assert np.load(out).shape == (30, 52, 3)
+
+
+def test_evaluate_a_trained_folder(trained, tmp_path, capsys):
+    out = tmp_path / "eval.json"
+    assert run("evaluate", "--checkpoint", trained, "--data", "bundled:4", "--repeats", 1, "--max-texts", 8, "--steps", 2,
+               "--quiet", "--out", out) == 0
+    table = json.loads(out.read_text())
+    assert table and "FID" in capsys.readouterr().out

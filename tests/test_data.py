@@ -252,3 +252,167 @@ def test_holosoma_climbs():
         # the package's finger joints are a rigid hand shape (a fact about the data, checked here)
         assert np.ptp(np.linalg.norm(P[:, 24] - P[:, 36], axis=-1)) < 1e-4
         assert P[..., 1].max() > 2.0 or c.name.endswith("_4")                # they climb up high (the last one onto a low box)
+
+
+# ---------------------------------------------------------------- data that teaches the vocabulary (issue 15)
+from dms.procedural import PACES, DANCE_STYLES
+from dms.metrics import foot_skating_ratio
+from dms.bundled import is_test_family, HELD_OUT_REAL
+
+ONE_SIDED = {"wave": "hand", "point": "hand", "kick": "leg", "step_aside": "side", "walk_wave": "hand"}
+
+
+def heading(P):
+    "Facing direction (degrees, + toward the left = +x) per frame, from the hips."
+    a = P[:, 1] - P[:, 2]                                      # left hip minus right hip
+    return np.degrees(np.unwrap(np.arctan2(-a[:, 2], a[:, 0])))
+
+
+def test_every_one_sided_action_comes_with_both_sides():
+    cs = procedural_clips(2 * len(PROCEDURAL_KINDS), seed=0)
+    for base, mirror in zip(cs[::2], cs[1::2]):
+        assert mirror.family == base.family and mirror.name == base.name + "~mirror"
+        key = ONE_SIDED.get(base.params["kind"])
+        if key is None: continue
+        sides = {base.params[key], mirror.params[key]}
+        assert sides == {"left", "right"}, (base.name, sides)
+        for c in (base, mirror):
+            other = "right" if c.params[key] == "left" else "left"
+            wrong = [f"{other} {n}" for n in ("hand", "arm", "leg", "foot", "index", "side")]
+            wrong += [] if c.params["kind"] == "walk_wave" else [f"to the {other}"]   # a walk may also turn
+            assert all(c.params[key] in t and not any(w in t for w in wrong) for t in c.captions), c.captions
+
+
+@pytest.mark.parametrize("kind,key,joints", [("wave", "hand", (20, 21)), ("walk_wave", "hand", (20, 21)),
+                                             ("kick", "leg", (7, 8))])
+def test_the_named_side_moves(kind, key, joints):
+    for side in ("left", "right"):
+        c = procedural_clip(kind, seed=4, **{key: side})
+        y = c.positions[:, list(joints), 1].max(0)             # highest wrist / ankle, left and right
+        assert (y[0] > y[1] + 0.2) == (side == "left") and (y[1] > y[0] + 0.2) == (side == "right"), (side, y)
+
+
+def test_step_aside_moves_the_named_way():
+    for side, sign in (("left", 1), ("right", -1)):
+        P = procedural_clip("step_aside", seed=1, side=side, count=2, width=0.35).positions
+        assert sign * (P[-1, 0, 0] - P[0, 0, 0]) > 0.5 and abs(P[-1, 0, 2] - P[0, 0, 2]) < 0.1
+
+
+def test_turns_have_the_named_heading_sign():
+    for deg in (90.0, -90.0):
+        c = procedural_clip("turn", seed=2, turn_deg=deg)
+        h = heading(c.positions)
+        assert abs((h[-1] - h[0]) - deg) < 15, (deg, h[-1] - h[0])
+        assert ("left" if deg > 0 else "right") in " ".join(c.captions)
+        m = mirror_clip(c)
+        hm = heading(m.positions)
+        assert abs((hm[-1] - hm[0]) + deg) < 15 and m.params["turn_deg"] == -deg
+
+
+def test_paces_are_ordered_by_root_speed():
+    net = []
+    for pace in ("stroll", "walk", "jog", "run"):
+        P = procedural_clip("walk", seed=5, pace=pace, turn_deg=0.0, seconds=6.0).positions
+        net.append(np.linalg.norm(P[-1, 0, [0, 2]] - P[30, 0, [0, 2]]) / ((len(P) - 31) / FPS))   # m/s after the first second
+        lo, hi, _ = PACES[pace]
+        assert lo * 0.85 < net[-1] < hi * 1.15, (pace, net[-1])
+    assert net == sorted(net) and net[-1] > 3 * net[0]
+
+
+def test_counts_are_visible():
+    for n in (1, 2, 3):
+        j = procedural_clip("jump", seed=0, count=n, height=0.3).positions
+        air = j[:, FEET, 1].min(1) > j[:, FEET, 1].min() + 0.05      # both feet off the floor
+        assert int((np.diff(air.astype(int)) == 1).sum()) == n
+        assert j[:, 0, 1].max() - j[0, 0, 1] > 0.2                  # the pelvis really rises
+    for n in (2, 4):
+        s = procedural_clip("squat", seed=0, count=n, depth=0.8).positions[:, 0, 1]
+        deep = s < s[0] - 0.1
+        assert int((np.diff(deep.astype(int)) == 1).sum()) == n and s[0] - s.min() > 0.15
+        assert any(str(n) in t or {2: "two", 4: "four"}[n] in t or {2: "twice", 4: "four times"}[n] in t
+                   for t in procedural_clip("squat", seed=0, count=n, depth=0.8).captions)
+
+
+@pytest.mark.parametrize("bpm", [80.0, 140.0])
+def test_dance_steps_land_on_the_beat(bpm):
+    c = procedural_clip("dance", seed=3, bpm=bpm, style="step", seconds=6.0)
+    toe = c.positions[:, [10, 11], 1]
+    up = (toe > toe.min() + 0.005).astype(int)                   # (t, 2) each foot off the floor
+    lands = np.sort(np.concatenate([np.nonzero(np.diff(up[:, k]) == -1)[0] for k in (0, 1)])) / FPS   # a foot comes down
+    beats = np.asarray(c.params["beats"])
+    assert len(lands) >= 4
+    assert np.median(np.abs(lands[:, None] - beats[None]).min(1)) < 0.07  # on the beat (the lift starts right after)
+    np.testing.assert_allclose(np.median(np.diff(lands)), 60 / bpm, atol=2 / FPS)
+    assert set(DANCE_STYLES) >= {"step", "bounce"}
+
+
+def test_standing_still_stays_put():
+    P = procedural_clip("stand", seed=0).positions
+    assert np.abs(P - P[:1]).max() < 0.05 and any("still" in t for t in procedural_clip("stand", seed=0).captions)
+
+
+def test_several_phrasings_and_params_per_clip():
+    cs = procedural_clips(2 * len(PROCEDURAL_KINDS), seed=1)
+    for c in cs:
+        assert len(set(c.captions)) >= 5, c.captions
+        assert len({t.split()[1] if t.startswith(("a ", "the ")) else t.split()[0] for t in c.captions}) >= 2  # subjects vary
+        assert {"kind", "seed"} <= set(c.params)
+    assert {c.params["pace"] for c in procedural_clips(200, seed=0, kinds=("walk",))} == set(PACES)
+
+
+def test_procedural_feet_are_planted():
+    cs = procedural_clips(4 * len(PROCEDURAL_KINDS), seed=2)
+    r = [foot_skating_ratio(c.positions) for c in cs]
+    assert np.mean(r) <= 0.03 and max(r) < 0.1, (np.mean(r), max(r))   # the CMU takes: about 0.03
+
+
+def test_deepmimic_retargets_skate_less():
+    clips = deepmimic_clips()
+    r = [foot_skating_ratio(c.positions) for c in clips]
+    assert np.mean(r) < 0.08, np.mean(r)                          # 0.166 before contacts were pinned and toes lifted
+    np.testing.assert_allclose(bone_lengths(clips[-1].positions), np.broadcast_to(REST_LEN, (clips[-1].num_frames, 51)), atol=1e-4)
+
+
+def test_real_mirrors_swap_caption_sides():
+    kick = {c.name: c for c in bundled_clips(n_procedural=0)}["deepmimic/kick~mirror"]
+    assert "left" in kick.captions[0] and "right" not in kick.captions[0]
+
+
+# ---------------------------------------------------------------- the held-out split
+def test_split_is_disjoint_by_clip_and_family():
+    all_, tr, te = (bundled_clips(60, split=s) for s in ("all", "train", "test"))
+    assert sorted(c.name for c in tr + te) == sorted(c.name for c in all_)
+    assert not {c.name for c in tr} & {c.name for c in te}
+    assert not {c.family for c in tr} & {c.family for c in te}
+    assert {f for f in HELD_OUT_REAL} <= {c.family for c in te}
+    assert any(c.source == "procedural" for c in te) and any(c.source == "procedural" for c in tr)
+    for c in te: assert c.name.split("~")[0] + "~mirror" in {x.name for x in te}     # mirrors go with their clip
+    big_train = {c.family for c in bundled_clips(300, split="train")}
+    assert not big_train & {c.family for c in te}                 # a test family never enters a larger training set
+    assert all(is_test_family(c.family) for c in te) and not any(is_test_family(c.family) for c in tr)
+
+
+def test_split_bad_input():
+    with pytest.raises(ValueError, match="split"): bundled_clips(4, split="validation")
+    with pytest.raises(ValueError, match="test_fraction"): bundled_clips(4, split="test", test_fraction=1.5)
+
+
+def test_data_modules_have_no_import_cycle():
+    "Counts lazy (in-function) imports too: a cycle through any data module fails, naming the whole loop."
+    import re, pathlib, dms
+    root = pathlib.Path(dms.__file__).parent
+    mods = {p.stem: p.read_text() for p in root.glob("*.py") if p.stem != "_modidx"}
+    pat = r"^\s*(?:from\s+\.(\w+)\s+import|from\s+dms\.(\w+)\s+import|import\s+dms\.(\w+))"
+    deps = {m: {x for t in re.findall(pat, s, re.M) for x in t if x} & set(mods) - {m} for m, s in mods.items()}
+    def path(a, b, seen):
+        "A chain of imports from a to b, or None."
+        for d in sorted(deps[a]):
+            if d == b: return [a, b]
+            if d not in seen:
+                seen.add(d); rest = path(d, b, seen)
+                if rest: return [a] + rest
+        return None
+    loops = {m: path(m, m, set()) for m in ("record", "rest_pose", "bundled", "data", "procedural", "deepmimic", "mocap")}
+    assert not any(loops.values()), "import cycles: " + "; ".join(" -> ".join(l) for l in loops.values() if l)
+    assert deps["rest_pose"] <= {"skeleton", "core"}
+    assert "data" not in deps["procedural"] | deps["deepmimic"] | deps["mocap"] | deps["bundled"] | deps["record"]

@@ -94,3 +94,29 @@ def test_bundled_evaluator_tells_kinds_apart():
     motions = ev.embed_motion([motion_features(procedural_clip(k, seed=101).positions) for k in kinds])
     d = np.linalg.norm(texts[:, None] - motions[None], axis=-1)          # (caption kind, motion kind)
     assert (d.argmin(1) == np.arange(len(kinds))).mean() >= 0.75
+
+
+def test_reranked_returns_the_candidate_the_retriever_prefers(te):
+    "Best of n by text-motion cosine: the chosen candidate has the highest score among the n the pipeline made."
+    from types import SimpleNamespace as NS
+    torch.manual_seed(0)
+    ret = E.Evaluator(E.evaluator_config("tiny", text_dim=32, layers=1), text_encoder=te)
+    rng = np.random.default_rng(0)
+    made = {}
+    def pipe(text, seed, **kw):
+        made[seed] = NS(positions=rng.normal(size=(40, E.BODY_DIM)).astype(np.float32), conditions={"seed": seed})
+        return made[seed]
+    got = E.Reranked(pipe, ret, n=5)(text="a person waves", seed=2)
+    assert sorted(made) == [10, 11, 12, 13, 14]
+    scores = E.text_motion_scores(ret, "a person waves", [made[s] for s in sorted(made)])
+    assert got is made[10 + int(np.argmax(scores))] and got.conditions["rerank"] == 5
+    np.testing.assert_allclose(got.conditions["rerank_scores"], scores, atol=1e-6)
+    with pytest.raises(ValueError, match="motions is empty"): E.text_motion_scores(ret, "x", [])
+
+
+def test_retriever_is_trained_on_another_subset(te):
+    from types import SimpleNamespace as NS
+    clips = [NS(name=f"procedural/walk_{i:04d}") for i in range(50)]
+    a, b = E.retriever_clips(clips), E.retriever_clips(clips, salt="other")
+    assert 0 < len(a) < len(clips) and {c.name for c in a} != {c.name for c in b}
+    with pytest.raises(ValueError, match="kept none"): E.retriever_clips(clips[:1], keep=1e-9)

@@ -133,11 +133,22 @@ def test_critic_label_is_token_correctness():
     assert 0.0 <= out["critic_acc"] <= 1.0
 
 
-@pytest.mark.parametrize("name,target", [("base", 45e6), ("large", 125e6)])
+@pytest.mark.parametrize("name,target", [("paper", 45e6), ("large", 125e6)])
 def test_param_counts(name, target):
     with torch.device("meta"): n = MotionGenerator(generator_config(name)).num_params()
     print(f"{name}: {n / 1e6:.1f}M parameters")
     assert abs(n - target) / target < 0.10
+
+
+def test_preset_vocabulary():
+    "One vocabulary: tiny < small < paper < large; 'base' is an alias of 'paper'; the constructors match."
+    from dms.generator import GENERATOR_PRESETS
+    assert list(GENERATOR_PRESETS) == ["tiny", "small", "paper", "large"]
+    assert generator_config("base") == generator_config("paper") == GeneratorConfig.paper() == GeneratorConfig.base()
+    with torch.device("meta"):
+        sizes = [MotionGenerator(generator_config(p)).num_params() for p in GENERATOR_PRESETS]
+    assert sizes == sorted(sizes) and len(set(sizes)) == 4
+    assert GeneratorConfig.small(text_dim=8) == generator_config("small", text_dim=8)
 
 
 def test_padding_does_not_leak(model):
@@ -222,3 +233,139 @@ def test_train_generator_learns_structure(tmp_path):
 def test_collate_rejects_bad_items():
     with pytest.raises(ValueError, match="tokens must be"): TokenWindows([dict(tokens=torch.zeros(5, 2, dtype=torch.long))], (16, 16, 16))
     with pytest.raises(ValueError, match="at least one"): TokenWindows([], (16, 16, 16))
+
+
+# --- the audio path (issue 15 item 3) ---
+
+def test_padding_does_not_leak_with_audio(model):
+    "Batch padding (tokens and the audio frames under them, whatever they hold) does not change the valid logits."
+    toks, txt, tm, _ = _inputs(b=1, n=6)
+    aud = torch.randn(1, 4 * 9, 4, generator=torch.Generator().manual_seed(5)) * 3
+    padded = torch.cat([toks, torch.full((1, 3, 3), CFG.pad_id)], 1)
+    with torch.no_grad():
+        a = model(toks, text=txt[:1], text_mask=tm[:1], audio=aud[:, :24])[0]
+        b = model(padded, text=txt[:1], text_mask=tm[:1], audio=aud, pad_mask=torch.tensor([[True] * 6 + [False] * 3]))[0]
+    torch.testing.assert_close(b[:, :6], a, atol=1e-4, rtol=1e-4)
+
+
+def test_audio_is_cut_not_stretched(model):
+    "Audio longer than 4n frames is cut to its first 4n frames; shorter audio is padded as missing, not resampled."
+    toks, *_ = _inputs(b=1, n=6)
+    aud = torch.randn(1, 40, 4, generator=torch.Generator().manual_seed(6))
+    with torch.no_grad():
+        exact = model(toks, audio=aud[:, :24])[0]
+        torch.testing.assert_close(model(toks, audio=aud)[0], exact)                 # 40 frames for 6 tokens: cut
+        short = model(toks, audio=aud[:, :16])[0]                                    # 16 frames: tokens 4-5 have none
+        missing = torch.cat([aud[:, :16], torch.full((1, 8, 4), float("nan"))], 1)
+        torch.testing.assert_close(short, model(toks, audio=missing)[0])
+        assert not torch.allclose(short, exact, atol=1e-4)
+
+
+def test_missing_audio_is_the_null_embedding(model):
+    "Frames marked missing (audio_mask False or NaN) give tokens the learned null audio, like dropped audio."
+    toks, *_ = _inputs(b=2, n=6)
+    aud = torch.randn(2, 24, 4, generator=torch.Generator().manual_seed(7))
+    with torch.no_grad():
+        none = model.condition(6, 2, audio=aud, drop_audio=True).audio
+        masked = model.condition(6, 2, audio=aud, audio_mask=torch.zeros(2, 24, dtype=torch.bool)).audio
+        nan = model.condition(6, 2, audio=torch.full_like(aud, float("nan"))).audio
+        torch.testing.assert_close(masked, none); torch.testing.assert_close(nan, none)
+        mk = torch.arange(24)[None].expand(2, 24) < 16                              # the track ends after 16 frames
+        part = model.condition(6, 2, audio=aud, audio_mask=mk).audio                 # (b, k, n, d)
+        torch.testing.assert_close(part[:, :, 4:], none[:, :, 4:])                   # tokens 4, 5: no audio -> null
+        full = model.condition(6, 2, audio=aud).audio
+        torch.testing.assert_close(part[:, :, :3], model.condition(4, 2, audio=aud[:, :16]).audio[:, :, :3])
+        assert not torch.allclose(full[:, :, 4:], none[:, :, 4:])
+        with pytest.raises(ValueError, match="audio_mask must be"): model.condition(6, 2, audio=aud, audio_mask=mk[:, :20])
+
+
+def test_audio_stats_normalize_and_travel_with_the_model(tmp_path):
+    torch.manual_seed(8)
+    m = MotionGenerator(CFG).eval()
+    toks, *_ = _inputs(b=1, n=6)
+    aud = torch.randn(1, 24, 4) * 50 + 100
+    mean, std = torch.tensor([100.0, 100, 100, 100]), torch.tensor([50.0, 50, 50, 50])
+    with torch.no_grad():
+        raw = m(toks, audio=(aud - mean) / std)[0]
+        m.set_audio_stats(mean, std)
+        torch.testing.assert_close(m(toks, audio=aud)[0], raw, atol=1e-5, rtol=1e-5)
+    save_generator(m, tmp_path / "g")
+    m2 = load_generator(tmp_path / "g")
+    torch.testing.assert_close(m2.audio_std, std)
+    with pytest.raises(ValueError, match="audio std must be positive"): m.set_audio_stats(mean, -std)
+
+
+def test_old_generator_folder_loads_with_identity_stats(tmp_path):
+    "A generator saved before the audio statistics existed loads, with mean 0 and std 1."
+    from dms.checkpoint import save_tensors, write_manifest, config_to_dict
+    import json
+    torch.manual_seed(9)
+    m = MotionGenerator(CFG).eval()
+    state = {k: v for k, v in m.state_dict().items() if k not in ("audio_mean", "audio_std")}
+    d = tmp_path / "old"; d.mkdir()
+    save_tensors(d / "model.safetensors", state)
+    (d / "config.json").write_text(json.dumps(config_to_dict(CFG)))
+    write_manifest(d, ["model.safetensors", "config.json"], kind="model")
+    m2 = load_generator(d)
+    torch.testing.assert_close(m2.audio_mean, torch.zeros(4)); torch.testing.assert_close(m2.audio_std, torch.ones(4))
+
+
+def test_bundled_generator_loads_and_runs():
+    from dms.generator_training import PRETRAINED_GENERATOR
+    m = load_generator(PRETRAINED_GENERATOR)
+    assert float(m.audio_std.min()) == 1.0 and float(m.audio_mean.abs().max()) == 0.0
+    toks = torch.randint(0, m.cfg.codebook_sizes[0], (1, 8, 3))
+    with torch.no_grad(): logits, _ = m(toks, audio=torch.randn(1, 32, m.cfg.audio_dim))
+    assert torch.isfinite(logits).all()
+
+
+# --- captions and audio statistics in training (issue 15 items 3-4) ---
+
+class _Tok(torch.nn.Module):
+    downsample, codebook_sizes = 4, (16, 16, 16)
+    def encode(self, f): return f[:, ::4, :3].round().long() % 16
+
+
+class _Enc:
+    dim = 8
+    def encode(self, texts):
+        return type("TB", (), dict(tokens=torch.full((1, 2, 8), float(len(texts[0]))), mask=torch.ones(1, 2, dtype=torch.bool)))
+
+
+def test_captions_drawn_afresh_each_epoch():
+    "One clip, one window, four captions: over epochs the training batches pair it with all of them, reproducibly."
+    import numpy as np
+    from dms.generator_training import token_windows, token_batches
+    caps = ["a", "bb", "ccc", "dddd"]
+    data = type("D", (), dict(audio_dim=4, features=lambda s, i: None, __len__=lambda s: 1,
+                              __getitem__=lambda s, i: dict(features=np.zeros((40, 9), np.float32), audio=None,
+                                                            has_audio=False, captions=caps, name="clip")))()
+    tw = token_windows(data, _Tok(), _Enc(), window=30)
+    assert len(tw) == 1
+    seen = lambda seed: [int(bt["text"][0, 0, 0]) for e in range(12) for bt in token_batches(tw, 1, CFG.pad_id, seed=seed, epoch=e)]
+    assert set(seen(0)) == {1, 2, 3, 4}
+    assert seen(0) == seen(0) and seen(0) != seen(3)
+
+
+def test_train_generator_fits_and_saves_audio_stats(tmp_path):
+    g = torch.Generator().manual_seed(0)
+    items = [dict(tokens=torch.randint(0, 16, (8, 3), generator=g), text=None, text_mask=None,
+                  audio=torch.randn(32, 4, generator=g) * 90 + 40, audio_mask=torch.arange(32) < 28, group=i) for i in range(8)]
+    items[0]["audio"][28:] = 1e6                      # past the track's end: must not count
+    tw = TokenWindows(items, (16, 16, 16), text_dim=8, audio_dim=4)
+    res = train_generator(tw, "tiny", out_dir=tmp_path, steps=2, batch_size=4, progress=False)
+    m = load_generator(tmp_path)
+    frames = torch.cat([it["audio"][:28] for it in items])
+    torch.testing.assert_close(m.audio_mean, frames.mean(0), atol=1e-3, rtol=1e-4)
+    torch.testing.assert_close(m.audio_std, frames.std(0, unbiased=False), atol=1e-3, rtol=1e-4)
+    assert res["model"].audio_std.min() > 10
+
+
+def test_sampling_reads_nan_frames_as_missing_audio(model):
+    "The pipeline can mark the end of a track with NaN rows: sampling then equals sampling with the audio cut there."
+    from dms.sampling import sample
+    aud = torch.randn(1, 24, 4, generator=torch.Generator().manual_seed(10))
+    tail = torch.cat([aud[:, :16], torch.full((1, 8, 4), float("nan"))], 1)
+    a = sample(model, 6, audio=tail, steps=3, seed=1)
+    torch.testing.assert_close(a, sample(model, 6, audio=aud[:, :16], steps=3, seed=1))
+    assert ((a >= 0) & (a < 16)).all()

@@ -75,3 +75,25 @@ def test_global_step_with_tokenizer_reconstructions_keeps_true_targets():
     assert r["loss"].requires_grad and not torch.isclose(a["loss"], r["loss"])   # the input changed...
     tgt = body_targets(m.normalized_body(b), m.cfg)
     assert torch.isfinite(tgt).all()                                             # ...the targets are the true ones
+
+def test_presets_share_the_tokenizer_vocabulary():
+    from dms.global_motion import global_config
+    from dms.vqvae import PRESETS
+    assert [global_config(p) for p in PRESETS] == [GlobalConfig.tiny(), GlobalConfig.small(), GlobalConfig.paper(), GlobalConfig.large()]
+    assert GlobalConfig.paper() == GlobalConfig() and GlobalConfig.small(dim=48).dim == 48
+    with pytest.raises(ValueError, match="base model is 'paper'"): global_config("base")
+
+def test_train_global_uses_tokenizer_reconstructions_by_default():
+    import inspect
+    from dms.global_motion import train_global
+    from dms.vqvae import WholeBodyTokenizer, PartNormalizer, tokenizer_config
+    assert inspect.signature(train_global).parameters["recon_prob"].default > 0
+    torch.manual_seed(0)
+    feats = [walk_features(70, seed=s) for s in range(3)]
+    tok = WholeBodyTokenizer.from_config(tokenizer_config("tiny", width=16, depth=1, num_codes=16), PartNormalizer.fit(feats)).eval()
+    calls = []
+    enc = tok.encode
+    tok.encode = lambda x: calls.append(x.shape) or enc(x)   # count the batches that went through the tokenizer
+    train_global(feats, "tiny", steps=8, batch_size=2, window=32, val_fraction=0.0, tokenizer=tok, progress=False)
+    assert 0 < len(calls) < 8, calls                           # some batches, not all: part of the time
+    with pytest.raises(ValueError, match="recon_prob"): train_global(feats, "tiny", steps=1, tokenizer=tok, recon_prob=1.5)

@@ -229,3 +229,24 @@ def test_bad_spans_and_windows(model):
     with pytest.raises(ValueError, match="overlap < window"): window_starts(10, 5, 5)
     with pytest.raises(ValueError, match="spans or seconds"): sample_timeline(model, [], Enc())
     with pytest.raises(ValueError, match="parts must be among"): edit_parts(model, torch.zeros(1, 4, 3, dtype=torch.long), "tail")
+
+
+def test_sample_window_keeps_the_overlap_and_reads_shifted_audio(model, cond):
+    "H8: one window primed with the previous one's tail; `audio_start` gives the slice a full track would."
+    from dms.sampling import sample_window
+    t, tm, a = cond["text"][:1], cond["text_mask"][:1], torch.randn(1, 120, 4)
+    w1 = sample_window(model, 0, 12, text=t, text_mask=tm, steps=3)
+    w2 = sample_window(model, 7, 20, prev=(0, w1), text=t, text_mask=tm, steps=3, seed=1)
+    assert torch.equal(w2[:, :5], w1[:, 7:])
+    with pytest.raises(ValueError, match="must start inside"): sample_window(model, 13, 20, prev=(0, w1), steps=1)
+    full = sample_window(model, 10, 20, audio=a, steps=2)
+    assert torch.equal(full, sample_window(model, 10, 20, audio=a[:, 40:], audio_start=40, steps=2))
+    assert not torch.equal(full, sample_window(model, 10, 20, audio=a[:, 40:], steps=2))   # unshifted slice differs
+
+
+def test_iter_long_over_given_spans(model):
+    "`spans` replaces `window_starts`; with window_starts' own spans the result is unchanged."
+    kw = dict(window=12, overlap=4, steps=2, batch_size=1)
+    assert torch.equal(sample_long(model, 30, spans=window_starts(30, 12, 4), **kw), sample_long(model, 30, **kw))
+    pieces = list(iter_long(model, 30, spans=[(0, 8), (0, 15), (5, 17), (10, 22), (18, 30)], steps=2, batch_size=1))
+    assert [(s, p.shape[1]) for s, p in pieces] == [(0, 8), (8, 7), (15, 2), (17, 5), (22, 8)]

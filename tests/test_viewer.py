@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from dms import viewer, plotting
+from dms import viewer, plotting, webscene
 from dms.skeleton import get_skeleton
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,22 +77,22 @@ def _payload(text):
 
 
 def test_html_scene_is_self_contained_and_animated(tmp_path, clip):
-    p = viewer.export_html(clip, tmp_path / "a.html")
+    p = webscene.export_html(clip, tmp_path / "a.html")
     text = p.read_text()
     assert 0.3e6 < len(text) < 2.5e6
     assert "OfflineLocalView" in text and "base64Str" in text and "dms-player" in text
     D = _payload(text)
     assert D["n"] == len(clip) and D["fps"] == pytest.approx(30.0)
     assert [len(part["joints"]) for part in D["tracks"][0]["parts"]] == [22, 15, 15]
-    frame = viewer.html_iframe(p)
+    frame = webscene.html_iframe(p)
     assert 'class="dms-scene"' in frame.data and "srcdoc=" in frame.data
     assert frame.data.count('"') == 10            # the page's own quotes are all escaped inside srcdoc
 
 
 def test_html_animation_is_subsampled_to_max_frames(clip):
-    D = _payload(viewer.scene_html(clip, max_frames=5))
+    D = _payload(webscene.scene_html(clip, max_frames=5))
     assert D["n"] == 4 and D["fps"] == pytest.approx(10.0)       # stride 3 over 12 frames
-    static = viewer.scene_html(clip, animate=False, ghosts=2)
+    static = webscene.scene_html(clip, animate=False, ghosts=2)
     assert "dms-player" not in static and "OfflineLocalView" in static
 
 
@@ -137,7 +137,7 @@ def test_rendered_view_is_the_camera_we_placed(clip):
 
 
 def test_mixed_skeletons_in_the_animated_page():
-    D = _payload(viewer.scene_html([walker("smplx52", 6), walker("t2m22", 6), walker("deepmimic", 6)]))
+    D = _payload(webscene.scene_html([walker("smplx52", 6), walker("t2m22", 6), walker("deepmimic", 6)]))
     assert [len(t["parts"]) for t in D["tracks"]] == [3, 1, 1]      # hands only where the skeleton has them
     assert [t["J"] for t in D["tracks"]] == [52, 22, 15]
 
@@ -160,7 +160,7 @@ def test_bad_motions_are_rejected(tmp_path, bad, match):
 def test_bad_arguments(tmp_path, clip):
     with pytest.raises(ValueError, match=".mp4 or .gif"): viewer.render_video(clip, tmp_path / "x.webm")
     with pytest.raises(FileNotFoundError, match="does not exist"): viewer.render_video(clip, tmp_path / "no" / "x.mp4")
-    with pytest.raises(ValueError, match="must end in .html"): viewer.export_html(clip, tmp_path / "x.png")
+    with pytest.raises(ValueError, match="must end in .html"): webscene.export_html(clip, tmp_path / "x.png")
     with pytest.raises(ValueError, match="frame must be in"): viewer.render_png(clip, tmp_path / "x.png", frame=-1)
     with pytest.raises(ValueError, match="fps must be > 0"): viewer.render_video(clip, tmp_path / "x.mp4", fps=0)
     with pytest.raises(ValueError, match="layout must be"): viewer.render_png(clip, tmp_path / "x.png", layout="grid")
@@ -232,13 +232,13 @@ def _page(dirpath: Path, name: str, body: str) -> Path:
 def test_check_book_passes_on_a_real_scene_and_fails_on_a_blank_one(tmp_path, clip):
     good, bad, none, still, broken = (tmp_path / n for n in ("good", "bad", "none", "still", "broken"))
     for d in (good, bad, none, still, broken): d.mkdir()
-    page = viewer.scene_html(clip)
-    _page(good, "scene.html", viewer.html_iframe(page).data)
-    _page(still, "scene.html", viewer.html_iframe(viewer.scene_html(clip, animate=False, ghosts=2)).data)
-    _page(broken, "scene.html", viewer.html_iframe(page.replace('"npts": ', '"npts": 1')).data)   # player cannot match
-    _page(bad, "scene.html", viewer.html_iframe("<html><body style='background:#fff'></body></html>").data)
+    page = webscene.scene_html(clip)
+    _page(good, "scene.html", webscene.html_iframe(page).data)
+    _page(still, "scene.html", webscene.html_iframe(webscene.scene_html(clip, animate=False, ghosts=2)).data)
+    _page(broken, "scene.html", webscene.html_iframe(page.replace('"npts": ', '"npts": 1')).data)   # player cannot match
+    _page(bad, "scene.html", webscene.html_iframe("<html><body style='background:#fff'></body></html>").data)
     _page(none, "index.html", '<p>no scene</p><pre>&lt;iframe class="dms-scene" srcdoc=...&gt;</pre>')   # code, not a scene
-    run = lambda d: subprocess.run([sys.executable, str(ROOT / "tools" / "check_book.py"), str(d), "--shot", str(d / "shot.png")],
+    run = lambda d: subprocess.run([sys.executable, str(ROOT / "tools" / "check_book.py"), str(d), "--shot", str(d / "shot.png"), "--no-math", "--no-gltf"],
                                    capture_output=True, text=True, timeout=180)
     r = run(good); assert r.returncode == 0, r.stdout + r.stderr
     assert "animation change" in r.stdout
@@ -270,9 +270,30 @@ def test_show_in_a_live_kernel_returns_the_trame_widget_with_controls():
            "from test_viewer import walker\nfrom dms import viewer\n"
            "w = viewer.show(walker('smplx52', 12), size=(320, 240))\n"
            "w.children[1].children[1].value = 5\n"
-           "print(type(w).__name__, type(w.children[0]).__name__, w.children[1].children[1].max)\nw")
+           "import ipywidgets as W\n"
+           "print(type(w).__name__, isinstance(w.children[0], W.DOMWidget), w.children[1].children[1].max)\nw")
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(src)])
     nbclient.NotebookClient(nb, timeout=180, kernel_name="python3").execute()
     outs = nb.cells[0].outputs
-    assert any(o.get("text", "").startswith("VBox Widget 11") for o in outs), outs
+    assert any(o.get("text", "").startswith("VBox True 11") for o in outs), outs
+    # the supported path: trame-pyvista draws through anywidget (the ipywidgets-only path warns that it is deprecated)
+    assert not any("deprecated" in o.get("text", "") for o in outs), [o.get("text", "")[:300] for o in outs]
     assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in outs)
+
+
+def test_scene_takes_its_figure_type_and_viewer_never_imports_webscene():
+    "Issue 18 move 1: the figure type is a Scene parameter; viewer.py has no import of dms.webscene (the cycle is gone)."
+    import ast
+    for mod in ("viewer", "webscene", "motion"):                     # no private name crosses a module boundary
+        tree = ast.parse((ROOT / "dms" / f"{mod}.py").read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("dms")):
+                assert not [a.name for a in node.names if a.name.startswith("_")], (mod, node.module)
+            if mod == "viewer" and isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [getattr(node, "module", None) or ""] + [a.name for a in node.names]
+                assert not any("webscene" in n for n in names), ast.unparse(node)
+    with viewer.Scene(walker("smplx52", 4), size=(64, 64), figure=webscene.MeshFigure) as sc:
+        assert all(isinstance(f, webscene.MeshFigure) for f in sc.figures)
+    with viewer.Scene(walker("smplx52", 4), size=(64, 64)) as sc:
+        assert all(isinstance(f, viewer.TubeFigure) for f in sc.figures)
+    with pytest.raises(ValueError, match="figure must be a class"): viewer.Scene(walker("smplx52", 4), figure="mesh")

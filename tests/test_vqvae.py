@@ -233,3 +233,76 @@ def test_reconstruction_metrics_perfect_tokenizer_has_zero_error():
     tok.encode = enc
     m = reconstruction_metrics(tok, [f], window=24)
     assert m["mpjpe_body_mm"] < 1e-3 and m["mpjpe_hands_mm"] < 1e-3 and m["body_usage"] == 1 / 32
+
+# ---- codebook: EMA + affine agree, dead codes relative to the batch (issue 15) ----
+def _clustered(g, centers, n, noise=0.3):
+    return centers[torch.randint(len(centers), (n,), generator=g)] + noise * torch.randn(n, centers.shape[1], generator=g)
+
+@pytest.mark.parametrize("kind,d,k", [("gauss", 16, 32), ("clustered", 16, 64)])
+@pytest.mark.parametrize("dead_threshold", [0.0, 0.1])
+def test_ema_with_affine_quantizes_fixed_latents_near_the_kmeans_optimum(kind, d, k, dead_threshold):
+    g = torch.Generator().manual_seed(0)
+    z = torch.randn(512, d, generator=g) * 2 + 1 if kind == "gauss" else _clustered(g, torch.randn(2 * k, d, generator=g) * 3, 512, 0.5)
+    torch.manual_seed(1); c, _ = kmeans(z, k, 300)
+    best = float(sq_dists(z, c).min(-1).values.mean())  # k-means optimum (a long Lloyd run)
+    torch.manual_seed(0)
+    q = Quantizer(VQConfig(code_dim=d, num_codes=k, kmeans_iters=50, affine=True, dead_threshold=dead_threshold)).train()
+    for _ in range(60): q(z[None])  # the same latents every step: EMA + affine must settle on cluster means
+    q.eval()
+    mse = float(((q.codebook()[q.lookup(z)] - z) ** 2).sum(-1).mean())
+    assert mse <= 1.02 * best, (mse, best)   # before the fix: 44.9 vs 40.2 (gauss), 39.3 vs 37.5 (clustered)
+
+def test_ema_step_puts_lookup_entries_on_cluster_means_with_affine():
+    torch.manual_seed(0)
+    q = Quantizer(VQConfig(code_dim=6, num_codes=8, kmeans_iters=5, ema_decay=0.0, dead_threshold=0, affine=True)).train()
+    z = torch.randn(2, 40, 6) * 3 - 2
+    q(z)
+    _, codes, _, _ = q(z * 0.5 + 1)  # the encoder statistics move between the steps
+    flat, codes, cb = (z * 0.5 + 1).reshape(-1, 6), codes.reshape(-1), q.codebook()
+    for k in codes.unique(): torch.testing.assert_close(cb[k], flat[codes == k].mean(0), atol=1e-4, rtol=1e-4)
+
+@pytest.mark.parametrize("preset", ["tiny", "paper"])
+def test_dead_code_churn_is_small_after_warmup_but_dead_codes_are_reset(preset):
+    torch.manual_seed(0)
+    cfg = vq_config(preset, "body")
+    q = Quantizer(cfg).train()
+    g = torch.Generator().manual_seed(0)
+    centers = torch.randn(cfg.num_codes, cfg.code_dim, generator=g)
+    frac = []
+    for _ in range(60):  # 512 latents per batch: the default 32 windows x 64 frames / 4
+        _, _, _, st = q(_clustered(g, centers, 512)[None]); frac.append(st["replaced"] / cfg.num_codes)
+    assert st.get("reset_frac") == frac[-1]   # logged
+    late = frac[30:]
+    assert sum(late) / len(late) < 0.05 and max(late) < 0.05, late   # before: 503-512 of 512 codes per step (paper)
+    with torch.no_grad(): q.embed[:10] = 1e3; q.cluster_size[:10] = 0.0   # 10 truly dead codes
+    _, _, _, st = q(_clustered(g, centers, 512)[None])
+    assert st["replaced"] >= 10 and q.codebook()[:10].abs().max() < 100
+
+def test_presets_share_one_vocabulary_and_base_is_explained():
+    from dms.vqvae import PRESETS, PART_DIMS
+    from dms.representation import FeatureLayout
+    assert PRESETS == ("tiny", "small", "paper", "large")
+    for p in PRESETS: assert tokenizer_config(p).body.width == vq_config(p, "body").width
+    assert PART_DIMS["left_hand"] == FeatureLayout("smplx52", "gpvc", part="left_hand").dim
+    with pytest.raises(ValueError, match=r"one of \('tiny', 'small', 'paper', 'large'\).*base model is 'paper'"): tokenizer_config("base")
+    with pytest.raises(ValueError, match="preset must be one of"): vq_config("huge")
+
+def test_clip_features_reads_loader_records():
+    from types import SimpleNamespace
+    from dms.loaders import Record
+    from dms.representation import motion_features
+    from dms.procedural import procedural_clip
+    pos = procedural_clip("walk", seed=0, seconds=1.0).positions
+    f = _features(len(pos), 2)
+    feats, names = clip_features([Record("feat", ["a"], 30.0, positions=pos, features=f),
+                                  Record("h3d", ["c"], 30.0, positions=pos, features=np.zeros((len(pos), 263), np.float32))])
+    assert names == ["feat", "h3d"]
+    np.testing.assert_array_equal(feats[0], f)                   # features in the tokenizer's layout are used as they are
+    np.testing.assert_allclose(feats[1], motion_features(pos))   # features of another layout: positions instead
+    old_style = SimpleNamespace(name="old", features=None, positions=pos)   # a record whose features is None
+    np.testing.assert_allclose(clip_features([old_style])[0][0], motion_features(pos))
+    with pytest.raises(ValueError, match=r"'h3d'\) has features of shape \(9, 263\) and no positions"):
+        clip_features([SimpleNamespace(name="h3d", features=np.zeros((9, 263), np.float32), positions=None)])
+    with pytest.raises(ValueError, match="has no features and no positions"): clip_features([SimpleNamespace(name="e", features=None, positions=None)])
+    with pytest.raises(ValueError, match="on skeleton 't2m22'"):
+        clip_features([SimpleNamespace(name="b", features=None, positions=np.zeros((5, 22, 3)), skeleton="t2m22")])

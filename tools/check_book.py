@@ -8,7 +8,7 @@ its DOM after the page's scripts ran is read back. The page passes when every fo
 rendered MathJax element per TeX source) and no raw TeX delimiter (backslash-paren, backslash-bracket,
 or a lone dollar sign, which a `$$` block glued to its paragraph leaves) is left in the page's visible text outside code listings.
 
-Finds the pages of the built book (default `_build/html`) that embed a vtk.js scene made by `dms.viewer.html_iframe`
+Finds the pages of the built book (default `_build/html`) that embed a vtk.js scene made by `dms.webscene.html_iframe`
 (`<iframe class="dms-scene" srcdoc=...>`), opens one (or every one, with `--all`) in headless Debian Chromium and takes a
 screenshot with the scene's iframe pinned to the top-left corner of the window. The scene counts as shown when the
 iframe region is not blank: its pixel standard deviation is at least `--min-std` and it has at least `--min-colors`
@@ -68,14 +68,13 @@ def scene_pages(build: Path) -> list[Path]:
     return pages
 
 
-def screenshot(chromium: str, page: Path, out: Path, timeout: float, budget_ms: int = 6000, frame: int | None = 0) -> None:
-    "Open `page` with the pinning script in headless Chromium and write a W x H screenshot to `out` (player at `frame`)."
+def _shoot(chromium: str, page: Path, out: Path, timeout: float, script: str, budget_ms: int = 6000) -> None:
+    "Open `page` with `script` appended in headless Chromium and write a W x H screenshot to `out`."
     text = page.read_text(encoding="utf-8", errors="replace")
     probe = page.with_name(f".dms_check_{page.name}")
     # the LAST </body>: the scene's srcdoc attribute holds a whole page, with its own </body>, earlier in the file
     cut = text.lower().rfind("</body>")
-    pin = PIN.replace("__W__", str(W)).replace("__H__", str(H)).replace("__FRAME__", "null" if frame is None else str(int(frame)))
-    text = text[:cut] + pin + text[cut:] if cut >= 0 else text + pin
+    text = text[:cut] + script + text[cut:] if cut >= 0 else text + script
     probe.write_text(text, encoding="utf-8")
     try:
         with tempfile.TemporaryDirectory(prefix="dms_chromium_") as profile:
@@ -86,6 +85,42 @@ def screenshot(chromium: str, page: Path, out: Path, timeout: float, budget_ms: 
             raise RuntimeError(f"chromium failed on {page} (exit {r.returncode}): {r.stderr[-800:]}")
     finally:
         probe.unlink(missing_ok=True)
+
+
+def screenshot(chromium: str, page: Path, out: Path, timeout: float, budget_ms: int = 6000, frame: int | None = 0) -> None:
+    "Screenshot the first vtk.js scene of `page`, pinned to the top-left corner, its player at `frame`."
+    pin = PIN.replace("__W__", str(W)).replace("__H__", str(H)).replace("__FRAME__", "null" if frame is None else str(int(frame)))
+    _shoot(chromium, page, out, timeout, pin, budget_ms)
+
+
+GLTF_MARKER = '<div class="dms-gltf"'   # as dms.gltf.gltf_html writes it
+GLTF_PIN = """
+<script>
+// dms check_book: pin the first glTF player to the top-left corner, hide the rest, pause it at time __T__ s
+// (-1: the middle of the clip) once the file is parsed.
+(function () {
+  var el = document.querySelector('div.dms-gltf');
+  if (!el) return;
+  document.body.style.visibility = 'hidden'; document.body.style.overflow = 'hidden';
+  el.style.cssText += ';position:fixed;left:0;top:0;z-index:2147483647;visibility:visible;background:#fff';
+  var iv = setInterval(function () {
+    var p = (window.dmsGltf || [])[0];
+    if (p && p.ready()) { p.pause(); p.show(__T__); clearInterval(iv); }
+  }, 50);
+})();
+</script>
+"""
+
+
+def gltf_pages(build: Path) -> list[Path]:
+    "Built HTML pages holding a dms glTF player, in sorted order."
+    return [p for p in sorted(build.rglob("*.html")) if not p.name.startswith(".dms_check_")
+            and GLTF_MARKER in p.read_text(encoding="utf-8", errors="replace")]
+
+
+def gltf_screenshot(chromium: str, page: Path, out: Path, timeout: float, t: float) -> None:
+    "Screenshot the first glTF player of `page` paused at `t` seconds (-1: the middle)."
+    _shoot(chromium, page, out, timeout, GLTF_PIN.replace("__T__", str(float(t))))
 
 
 def first_scene_animated(page: Path) -> bool:
@@ -174,6 +209,7 @@ def main(argv=None) -> int:
                     help="skip the second screenshot that checks an animated scene actually plays")
     ap.add_argument("--min-motion", type=float, default=0.05, help="minimum mean |pixel change| between frame 0 and the middle frame")
     ap.add_argument("--no-math", action="store_true", help="skip the check that every page's math renders offline")
+    ap.add_argument("--no-gltf", action="store_true", help="skip the check that the glTF player page draws and animates")
     a = ap.parse_args(argv)
     build = Path(a.build)
     if not build.is_dir():
@@ -195,7 +231,7 @@ def main(argv=None) -> int:
                   f"typeset" + (f", raw TeX left: {st['raw']} near {st['context']}" if st["raw"] else ""))
     pages = scene_pages(build)
     if not pages:
-        print(f"check_book: no page under {build} embeds a 3D scene ({MARKER} iframe from dms.viewer.html_iframe)"); return 1
+        print(f"check_book: no page under {build} embeds a 3D scene ({MARKER} iframe from dms.webscene.html_iframe)"); return 1
     with tempfile.TemporaryDirectory(prefix="dms_check_") as tmp:
         for i, page in enumerate(pages if a.all else pages[:1]):
             shot = Path(a.shot) if (a.shot and i == 0) else Path(tmp) / f"shot{i}.png"
@@ -221,7 +257,24 @@ def main(argv=None) -> int:
             verdict = "ok  " if ok else "FAIL"
             print(f"{verdict} {page.relative_to(build)}: scene region std {st['std']:.1f}, {st['colors']} colours{moved}{why}; "
                   f"screenshot {shot}")
-    print(json.dumps({"pages_with_scenes": len(pages), "checked": len(pages) if a.all else 1, "failed": failures}))
+    gpages = [] if a.no_gltf else gltf_pages(build)
+    if not a.no_gltf and not gpages: print(f"FAIL no page under {build} holds a glTF player ({GLTF_MARKER})"); failures += 1
+    with tempfile.TemporaryDirectory(prefix="dms_check_") as tmp:
+        for page in gpages[:1]:
+            first, later = Path(tmp) / "gltf0.png", Path(tmp) / "gltf1.png"
+            try:
+                gltf_screenshot(chromium, page, first, a.timeout, 0.0)
+                gltf_screenshot(chromium, page, later, a.timeout, -1.0)
+            except (RuntimeError, subprocess.TimeoutExpired, OSError) as e:
+                print(f"FAIL {page}: {e}"); failures += 1; continue
+            st, diff = blank_stats(first), float(abs(region(later) - region(first)).mean())
+            ok = st["std"] >= a.min_std and st["colors"] >= a.min_colors and diff >= a.min_motion
+            failures += not ok
+            print(f"{'ok  ' if ok else 'FAIL'} {page.relative_to(build)}: glTF player std {st['std']:.1f}, {st['colors']} colours, "
+                  f"animation change {diff:.2f}" + ("" if ok else " (blank or not animated)"))
+            if a.shot: shutil.copy(later, Path(a.shot).with_name(Path(a.shot).stem + "_gltf.png"))
+    print(json.dumps({"pages_with_scenes": len(pages), "checked": len(pages) if a.all else 1, "gltf_pages": len(gpages),
+                      "math_pages": 0 if a.no_math else len(mpages), "failed": failures}))
     return 1 if failures else 0
 
 

@@ -2,11 +2,13 @@
 
 - Math renders offline: MathJax 2.7 is copied from the `jupyter-server-mathjax` package (a PyPI package, installed
   with the `book` extra) into the built book's `_static/mathjax/` instead of being loaded from a CDN.
+- three.js (for the glTF player, `dms.gltf.gltf_html`) is copied from the npm package that
+  `tools/fetch_book_assets.sh` unpacks into `.cache/three/package` (or `$DMS_THREE_DIR`) into `_static/three/`.
 - nbdev directive lines (`#| export`, `#| hide`, ...) are dropped from the rendered code cells; a cell left empty by
   that (e.g. `#| default_exp name`) loses its input box.
 """
 from __future__ import annotations
-import shutil
+import os, shutil
 from pathlib import Path
 from docutils import nodes
 
@@ -43,6 +45,22 @@ def _copy_mathjax(app, exc):
     # fonts/ has PNG image fonts (most of its size) that imageFont=None never loads: skip them
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("png", "*.png"), dirs_exist_ok=True)
 
+def three_source(confdir) -> Path:
+    "The unpacked npm `three` package: `$DMS_THREE_DIR`, else `.cache/three/package` beside the book's `_config.yml`."
+    from dms.gltf import THREE_FILES
+    src = Path(os.environ.get("DMS_THREE_DIR") or Path(confdir) / ".cache" / "three" / "package")
+    missing = [f for f in THREE_FILES if not (src / f).is_file()]
+    if missing: raise RuntimeError(f"three.js files {missing} not found in {src}: run `bash tools/fetch_book_assets.sh` "
+                                   "(npm pack three@0.147.0) or set DMS_THREE_DIR to an unpacked `three` package")
+    return src
+
+def _copy_three(app, exc):
+    if exc is not None or app.builder.format != "html": return
+    from dms.gltf import THREE_FILES
+    src, dst = three_source(app.confdir), Path(app.outdir) / "_static" / "three"
+    dst.mkdir(parents=True, exist_ok=True)
+    for f in THREE_FILES: shutil.copy2(src / f, dst / Path(f).name)
+
 def strip_directives(text: str) -> str:
     "`text` without its leading nbdev directive lines (`#| ...`)."
     lines = text.split("\n")
@@ -65,5 +83,6 @@ def setup(app):
     app.connect("config-inited", _use_local_mathjax, priority=900)
     app.connect("doctree-read", _strip_cells)
     app.connect("build-finished", _copy_mathjax)
+    app.connect("build-finished", _copy_three)
     app.add_css_file("dms.css")
     return {"parallel_read_safe": True, "parallel_write_safe": True}

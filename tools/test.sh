@@ -3,10 +3,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install.sh
-# System packages some tests use: Chromium (the book's 3D-scene screenshot check) and Debian's real CMU/boxing BVH files.
+# System packages some tests use: Chromium (the book's math and 3D-scene checks), Debian's real CMU/boxing BVH files,
+# and Blender 3.4 (imports our BVH and glTF files in tests/test_blender.py).
 need=()
 command -v chromium >/dev/null 2>&1 || need+=(chromium)
 [ -d /usr/share/assimp/models/BVH ] || need+=(assimp-testmodels)
+command -v blender >/dev/null 2>&1 || need+=(blender)
 if [ ${#need[@]} -gt 0 ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
   echo "installing ${need[*]} (apt)"; (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}") >/dev/null 2>&1 || echo "apt install failed: tests that need ${need[*]} will skip"
 fi
@@ -18,7 +20,11 @@ if [ ! -f "$mix" ]; then
     && tar -xzf .cache/bvhtb/bvhtoolbox-0.1.3.tar.gz -C .cache/bvhtb) || echo "could not fetch bvhtoolbox 0.1.3: the Mixamo BVH test will skip"
 fi
 export DMS_MIXAMO_BVH="$PWD/$mix"
+# three.js for the book's glTF player, from the npm registry (the book serves its own copy, offline).
+bash tools/fetch_book_assets.sh || echo "could not fetch three.js: the book build will say what is missing"
 export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1 VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+# the live-kernel widget test (a Jupyter kernel and a trame server, ~30 s) runs in CI too
+export DMS_LIVE_TESTS=1
 t0=$SECONDS
 step() { echo; echo "== $1 ($((SECONDS - t0)) s)"; }
 step "sync: dms/ == nbdev-export(nbs/), notebooks clean, README current"

@@ -1,0 +1,102 @@
+"Streaming (issue 16): the stream's tokens equal offline long-form sampling over the same windows, pieces join up."
+import math
+import numpy as np
+import pytest
+import torch
+from dms.generator import MotionGenerator, generator_config
+from dms.representation import features_to_positions, motion_features, synthetic_walk
+from dms.sampling import iter_long, sample_long
+from dms.stream import FeatureStream, RootStitch, TokenStream, stream_spans
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def gen():
+    torch.manual_seed(0)
+    return MotionGenerator(generator_config("tiny", codebook_sizes=(16, 8, 8), text_dim=6, audio_dim=5, window=12)).eval()
+
+
+def _run_stream(gen, aud, chunk_sizes, **kw):
+    ts, out, f = TokenStream(gen, **kw), [], 0
+    for m in chunk_sizes:
+        out += ts.push(aud[0, f:f + m]); f += m
+    return ts, out + ts.finish(math.ceil(aud.shape[1] / 4))
+
+
+@pytest.mark.parametrize("chunks", ["one", "frames", "random"])
+def test_stream_equals_offline_long_form(gen, chunks):
+    g = torch.Generator().manual_seed(1)
+    aud, txt = torch.randn(1, 230, 5, generator=g), torch.randn(1, 4, 6, generator=g)
+    sizes = {"one": [230], "frames": [1] * 230, "random": list(np.random.default_rng(0).integers(1, 50, 20))}[chunks]
+    ts, pieces = _run_stream(gen, aud, sizes, text=txt, lookahead_s=0.4, steps=3, seed=5)
+    n = math.ceil(230 / 4)
+    ref = sample_long(gen, n, text=txt, audio=aud, spans=stream_spans(n, 12), steps=3, seed=5)
+    assert torch.equal(torch.cat([p for _, p in pieces], 1), ref)
+    assert [s for s, _ in pieces] == [0] + list(np.cumsum([p.shape[1] for _, p in pieces[:-1]]))
+
+
+def test_stream_windows_are_stream_spans_and_one_step_per_second(gen):
+    aud = torch.randn(1, 300, 5)
+    _, pieces = _run_stream(gen, aud, [30] * 10, lookahead_s=0.0, steps=2)     # 1 s chunks, no look-ahead
+    assert [p.shape[1] for _, p in pieces] == [8, 7, 8, 7, 8, 7, 8, 7, 8, 7]      # 7.5 tokens = 1 s per chunk
+
+
+def test_lookahead_delays_windows(gen):
+    ts = TokenStream(gen, lookahead_s=1.0, steps=2)
+    assert ts.push(torch.randn(59, 5)) == []                 # window 1 ends at token 8 = frame 32, + 30 frames ahead
+    assert len(ts.push(torch.randn(3, 5))) == 1
+
+
+def test_stream_memory_is_bounded(gen):
+    ts = TokenStream(gen, lookahead_s=0.5, steps=1, guidance=0.0, use_critic=False)
+    sizes = []
+    for _ in range(120): ts.push(torch.randn(30, 5)); sizes.append(ts.feats.shape[1])
+    assert max(sizes[10:]) == max(sizes[-20:]) <= 12 * 4 + 60   # features kept stop growing
+
+
+def test_bad_stream_settings(gen):
+    with pytest.raises(ValueError, match="between 1 and window"): TokenStream(gen, step_s=2.0)   # 15 tokens > 12
+    with pytest.raises(ValueError, match="lookahead_s"): TokenStream(gen, lookahead_s=-1)
+    with pytest.raises(ValueError, match=r"\(t, d\)"): TokenStream(gen).push(torch.randn(2, 3, 5))
+    with pytest.raises(ValueError, match="sample_rate"): FeatureStream(None, 0)
+
+
+def test_root_stitch_equals_whole_sequence():
+    F = motion_features(synthetic_walk(151, "smplx52", fps=30.0, turn=1.5), "gpvc")
+    rs = RootStitch()
+    cuts = [0, 1, 9, 40, 41, 100, 150]
+    got = np.concatenate([rs(F[a:b]) for a, b in zip(cuts, cuts[1:])])
+    np.testing.assert_allclose(got, features_to_positions(F, "gpvc"), atol=1e-4)
+
+
+def test_pipeline_stream_pieces_join(tmp_path):
+    "Random tiny pipeline, beat track in 0.25 s chunks: consecutive pieces, full length, joins within in-piece speeds."
+    from dms.pipeline import tiny_random_pipeline
+    from dms.audio import synth_beat_track
+    pipe = tiny_random_pipeline(window=30)
+    sr = 16000
+    wave = synth_beat_track(seconds=6.0, sample_rate=sr)
+    pieces = list(pipe.stream((wave[i:i + sr // 4] for i in range(0, len(wave), sr // 4)), sr, text="a person dances",
+                              steps=2, lookahead=0.5))
+    assert sum(len(p) for p in pieces) == 180
+    starts = [p.conditions["start_frame"] for p in pieces]
+    assert starts == [0] + list(np.cumsum([len(p) for p in pieces[:-1]]))
+    pos = np.concatenate([p.positions for p in pieces])                          # (180, 52, 3)
+    v = np.linalg.norm(np.diff(pos, axis=0), axis=-1).mean(-1)                    # mean joint speed per frame step
+    joins = np.array(starts[1:]) - 1
+    inside = np.delete(v, joins)
+    assert v[joins].max() <= inside.max()
+
+
+def test_stream_with_changing_text_equals_offline(gen):
+    "A prompt that changes at 2 s (conditions(start_s, end_s), as a timeline gives) reaches the same windows."
+    g = torch.Generator().manual_seed(2)
+    ta, tb, aud = torch.randn(1, 4, 6, generator=g), torch.randn(1, 3, 6, generator=g), torch.randn(1, 150, 5, generator=g)
+    cond = lambda s, e: (ta, torch.ones(1, 4, dtype=torch.bool)) if s < 2.0 else (tb, torch.ones(1, 3, dtype=torch.bool))
+    _, pieces = _run_stream(gen, aud, [25] * 6, conditions=cond, lookahead_s=0.3, steps=2)
+    n = math.ceil(150 / 4)
+    ref = sample_long(gen, n, conditions=cond, audio=aud, spans=stream_spans(n, 12), steps=2)
+    assert torch.equal(torch.cat([p for _, p in pieces], 1), ref)
+    fixed = sample_long(gen, n, text=ta, audio=aud, spans=stream_spans(n, 12), steps=2)
+    assert not torch.equal(ref, fixed)                                            # the change of prompt is seen
