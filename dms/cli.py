@@ -173,7 +173,7 @@ def cmd_evaluate(args):
     from dms.recipes import evaluate_pipeline
     table = evaluate_pipeline(args.checkpoint, data=args.data, repeats=args.repeats, max_texts=args.max_texts, steps=args.steps,
                               seed=args.seed, device=args.device, out=args.out, progress=not args.quiet,
-                              body_model=args.body_model, skip_bad=args.skip_bad)
+                              body_model=args.body_model, skip_bad=args.skip_bad, clean_feet=args.clean_feet)
     print(table)
 
 # %% ../nbs/10a_cli.ipynb #8889e7f9
@@ -266,6 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--max-texts", type=int, default=None, help="use at most this many test captions (default all)")
     e.add_argument("--steps", type=int, default=24, help="decoding steps (default 24)")
     e.add_argument("--out", metavar="PATH", default=None, help="also write the table: .json or .md")
+    e.add_argument("--clean-feet", action="store_true", help="score motion post-processed by clean feet (as generate --clean-feet)")
     _data_options(e); _common(e); e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("render", help="render a motion file to video, still or interactive HTML",

@@ -330,7 +330,8 @@ def train_part(part: str, data: str | None = None, config: str = "bundled", out=
     stamp = dict(part=part, preset=pr.preset, model=pr.model, train=tr, data=data, text_encoder=recipe.text_encoder)
     if part in ("generator", "global"):
         tokenizer_dir = tokenizer_dir or ((root / "tokenizer") if (root / "tokenizer").is_dir() else None)
-        stamp["tokenizer"] = str(tokenizer_dir or "bundled")
+        tok = Path(tokenizer_dir) if tokenizer_dir else None          # recorded relative to ROOT when it is ROOT/tokenizer
+        stamp["tokenizer"] = "bundled" if tok is None else (tok.name if tok.resolve().parent == root.resolve() else str(tok))
     done = final / "recipe.json"
     if resume and done.is_file() and json.loads(done.read_text()) == json.loads(json.dumps(stamp)):
         log.warning("%s: already trained with this recipe, data and seed; skipping (pass --no-resume to train again)", final)
@@ -374,7 +375,7 @@ def prepare_shards(data: str, out, seed: int = 0, overwrite: bool = False, progr
 # %% ../nbs/10b_recipes.ipynb #0424a434
 def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20, max_texts: int | None = None, steps: int = 24,
                       seed: int = 0, device=None, out=None, progress: bool = True,
-                      evaluator_dir=None, body_model=None, skip_bad: bool = False) -> str:
+                      evaluator_dir=None, body_model=None, skip_bad: bool = False, clean_feet: bool = False) -> str:
     "Generate for every test caption `repeats` times; the harness's table as Markdown (also written to `out`)."
     from dms.evaluator import load_evaluator
     from dms.harness import evaluate_pipe
@@ -389,7 +390,7 @@ def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20,
     train = load_dataset(data, "train", 0, body_model=body_model, skip_bad=skip_bad)   # checked disjoint from test
     # the T2M-GPT/MoMask protocol: each clip generated at its own length, one caption drawn per clip and repeat
     table = evaluate_pipe(pipe, test, evaluator, repeats=repeats, steps=steps, seed=seed, name="dms", train_clips=train,
-                          progress=progress)
+                          progress=progress, **({"clean_feet": True} if clean_feet else {}))
     table.notes.update(steps=steps, data=data, checkpoint=str(pretrained_dir(checkpoint)))
     if out is not None:
         out = Path(out)
@@ -439,6 +440,8 @@ def model_card(folder=None) -> str:
     if meta.get("data"): lines += [f"Training data: {meta['data']}", ""]
     if meta.get("recipe"): lines += [f"Recipe: `{meta['recipe']}` (`dms/configs/`); made with `dms train all --config "
                                      f"{Path(meta['recipe']).stem} --out DIR`.", ""]
+    lines += ["Metrics named `val_*` and `heldout_*` below come from each trainer's own validation clips or windows, "
+              "drawn from its training split; numbers on the held-out split are in the evaluation section at the end.", ""]
     if meta.get("commands"): lines += ["How it was made (from the repository root):", "", "```bash", *meta["commands"], "```", ""]
     for part in PARTS:
         if not (folder / part).is_dir(): continue

@@ -313,7 +313,8 @@ def test_old_generator_folder_loads_with_identity_stats(tmp_path):
 def test_bundled_generator_loads_and_runs():
     from dms.generator_training import PRETRAINED_GENERATOR
     m = load_generator(PRETRAINED_GENERATOR)
-    assert float(m.audio_std.min()) == 1.0 and float(m.audio_mean.abs().max()) == 0.0
+    # the bundled default was trained with audio statistics fitted on its training audio (not the identity)
+    assert float(m.audio_std.min()) > 0 and not bool((m.audio_std == 1).all() and (m.audio_mean == 0).all())
     toks = torch.randint(0, m.cfg.codebook_sizes[0], (1, 8, 3))
     with torch.no_grad(): logits, _ = m(toks, audio=torch.randn(1, 32, m.cfg.audio_dim))
     assert torch.isfinite(logits).all()

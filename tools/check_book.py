@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Check that the built book shows its interactive 3D scenes and renders its math offline.
+"""Check that the built book renders its math offline and shows its interactive 3D scene and glTF player.
 
     python tools/check_book.py _build/html [--all] [--shot shot.png] [--min-std 6] [--timeout 90] [--no-math]
 
@@ -16,6 +16,10 @@ distinct colours (an empty or failed WebGL canvas is one flat colour). Exit stat
 1 otherwise (also when no page has a scene, or Chromium is missing: install it with `apt-get install -y chromium`).
 For an animated scene (`dms-player` in the iframe) the first screenshot pauses its player (`window.dmsPlayer`) at frame
 0 and a second one at the middle frame; they must differ (the figures move), unless `--no-motion`.
+
+glTF: the first page with a player made by `dms.gltf.gltf_html` (`<div class="dms-gltf">`, three.js served from the
+book's `_static/three/`) is screenshot paused at the clip's start and middle (`window.dmsGltf`); the player must not be
+blank and the two frames must differ (`--no-gltf` skips this).
 
 The page under test is the built page itself, copied to a hidden file next to it with a small script appended (so its
 relative links still resolve); the copy is removed afterwards. Chromium runs offline with a fresh profile.

@@ -1,0 +1,70 @@
+#!/usr/bin/env python
+"""The held-out report of a trained pipeline folder: every number on the bundled test split (whole procedural
+families and three real clips with their mirrors, never seen by any part in training).
+
+    python tools/heldout_report.py CHECKPOINT [--evaluator DIR] [--data bundled:400] [--repeats 3] [--seeds 0 1] [--out FILE.md]
+
+Prints (and writes to --out) four sections: the tokenizer's reconstruction (MPJPE, root-aligned body and
+wrist-relative hands), the global predictor on the tokenizer's reconstructions (root xz error after 4 s), the control
+suite of paraphrased prompts (dms.controls), and the `dms evaluate` table (dms.recipes.evaluate_pipeline: the
+T2M-GPT/MoMask protocol with the evaluator trained on the train split only)."""
+from __future__ import annotations
+import argparse, sys, time
+from pathlib import Path
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("checkpoint", help="pipeline folder (tokenizer/, global/, generator/, evaluator/)")
+    ap.add_argument("--evaluator", default=None, help="evaluator folder (default: CHECKPOINT/evaluator)")
+    ap.add_argument("--data", default="bundled:400", help="dataset whose test split is used (default bundled:400)")
+    ap.add_argument("--repeats", type=int, default=3, help="repeats of the evaluate table (the field uses 20)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="seeds of the control suite")
+    ap.add_argument("--steps", type=int, default=24, help="decoding steps")
+    ap.add_argument("--clean-feet", action="store_true", help="evaluate motion post-processed by clean feet")
+    ap.add_argument("--out", default=None, help="also write the report (Markdown)")
+    ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "controls", "evaluate"],
+                    choices=["tokenizer", "global", "controls", "evaluate"], help="which sections to make (default all)")
+    a = ap.parse_args(argv)
+    import torch
+    from dms.recipes import load_dataset, evaluate_pipeline
+    from dms.representation import motion_features
+    from dms.vqvae import load_tokenizer, reconstruction_metrics
+    from dms.global_motion import load_global, trajectory_metrics
+    from dms.pipeline import DMS
+    from dms.controls import run_controls
+    torch.set_num_threads(1)
+    ck, t0, out = Path(a.checkpoint), time.time(), []
+    test = load_dataset(a.data, "test")
+    feats = [motion_features(c.positions, "gpvc") for c in test]
+    out.append(f"# Held-out report: `{ck}`\n\nTest split of `{a.data}`: {len(test)} clips, "
+               f"{len({c.family for c in test})} families (`python tools/heldout_report.py {' '.join(sys.argv[1:])}`).\n")
+    tok = load_tokenizer(ck / "tokenizer")
+    if "tokenizer" in a.sections:
+        rm = reconstruction_metrics(tok, feats)
+        out.append("## Tokenizer reconstruction (4 s windows)\n\n| body MPJPE, root-aligned (mm) | hands, wrist-relative (mm) | "
+               "hands, root-aligned (mm) | body code usage | body perplexity |\n|---|---|---|---|---|\n"
+               f"| {rm['mpjpe_body_mm']:.1f} | {rm['mpjpe_hands_wrist_mm']:.1f} | {rm['mpjpe_hands_mm']:.1f} | "
+               f"{rm['body_usage']:.2f} | {rm['body_perplexity']:.0f} |\n")
+    if "global" in a.sections:
+        gm = load_global(ck / "global")
+        tr_rec, tr_true = trajectory_metrics(gm, feats, tokenizer=tok), trajectory_metrics(gm, feats)
+        out.append("## Global predictor, root xz error after 4 s (m)\n\n| input | median | mean | windows |\n|---|---|---|---|\n"
+               f"| tokenizer reconstructions | {tr_rec['root_err_end_median_m']:.3f} | {tr_rec['root_err_end_m']:.3f} | {tr_rec['windows']} |\n"
+               f"| true local motion | {tr_true['root_err_end_median_m']:.3f} | {tr_true['root_err_end_m']:.3f} | {tr_true['windows']} |\n")
+    print("\n".join(out), flush=True)
+    if "controls" in a.sections:
+        ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps)
+        out.append(f"## Control suite: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of {len(ct.rows)})\n\n"
+                   + ct.to_markdown() + "\n")
+        print(out[-1], flush=True)
+    if "evaluate" in a.sections:
+        table = evaluate_pipeline(ck, data=a.data, repeats=a.repeats, steps=a.steps, evaluator_dir=a.evaluator, progress=False,
+                                  clean_feet=a.clean_feet)
+        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{', clean feet' if a.clean_feet else ''})\n\n{table}\n")
+        print(out[-1], flush=True)
+    out.append(f"Report made in {time.time() - t0:.0f} s.\n")
+    if a.out: Path(a.out).write_text("\n".join(out))
+    return 0
+
+if __name__ == "__main__":
+    sys.exit(main())
