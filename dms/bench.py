@@ -241,6 +241,13 @@ def _add_sampling(sub):
     p.set_defaults(func=lambda a: bench_sampling(a.config, a.seconds, a.steps, a.repeats, a.guidance, not a.no_critic,
                                                  a.bf16, a.window, ar=not a.no_ar))
 
+def _pipeline_options(p):
+    "Options shared by the benchmarks that run a whole pipeline (longform, stream)."
+    p.add_argument("--steps", type=int, default=24, help="masked decoding steps per window")
+    p.add_argument("--pretrained", default=None, help="pipeline folder (default: the bundled dms/pretrained)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--random-tiny", action="store_true", help="a random tiny pipeline instead (checks the mechanics only)")
+
 def _add_longform(sub):
     p = sub.add_parser("longform", help="timeline + beat track through the pretrained pipeline: peak RSS and seams",
                        description="Generate --seconds of motion from a timeline whose prompt changes every "
@@ -249,10 +256,7 @@ def _add_longform(sub):
     p.add_argument("--seconds", type=float, default=180.0, help="seconds of motion")
     p.add_argument("--change-every", type=float, default=20.0, help="seconds between prompt changes")
     p.add_argument("--bpm", type=float, default=120.0, help="tempo of the beat track")
-    p.add_argument("--steps", type=int, default=24, help="masked decoding steps per window")
-    p.add_argument("--pretrained", default=None, help="pipeline folder (default: the bundled dms/pretrained)")
-    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    p.add_argument("--random-tiny", action="store_true", help="a random tiny pipeline instead (checks the mechanics only)")
+    _pipeline_options(p)
     p.set_defaults(func=lambda a: bench_longform(a.seconds, a.change_every, a.bpm, a.steps, a.pretrained, random_tiny=a.random_tiny))
 
 def _add_stream(sub):
@@ -263,10 +267,7 @@ def _add_stream(sub):
     p.add_argument("--seconds", type=float, default=180.0, help="seconds of audio")
     p.add_argument("--chunk-s", type=float, default=1.0, help="seconds of audio per chunk")
     p.add_argument("--lookahead", type=float, default=1.0, help="seconds of audio heard past the motion made")
-    p.add_argument("--steps", type=int, default=24, help="masked decoding steps per window")
-    p.add_argument("--pretrained", default=None, help="pipeline folder (default: the bundled dms/pretrained)")
-    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    p.add_argument("--random-tiny", action="store_true", help="a random tiny pipeline instead (checks the mechanics only)")
+    _pipeline_options(p)
     p.set_defaults(func=lambda a: bench_stream(a.seconds, a.chunk_s, a.lookahead, a.steps, a.pretrained, random_tiny=a.random_tiny))
 
 def bench_representation(frames: int = 10_000, codes: str = "gpvc", repeats: int = 3) -> dict:

@@ -36,12 +36,6 @@ def parse_data_spec(spec: str) -> tuple[str, str]:
     return kind, arg
 
 # %% ../nbs/10b_recipes.ipynb #da27f3da
-def _call(fn, *args, **kw):
-    "`fn(*args, **kw)` with only the keywords `fn` accepts (the loaders gain arguments as they grow)."
-    params = inspect.signature(fn).parameters
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()): return fn(*args, **kw)
-    return fn(*args, **{k: v for k, v in kw.items() if k in params})
-
 def as_clip(record, spec: str = ""):
     "A loader record (or a `Clip`) -> a `Clip` with positions on smplx52 at 30 fps; ValueError naming the record otherwise."
     from dms.record import Clip
@@ -63,9 +57,8 @@ def as_clip(record, spec: str = ""):
 
 # %% ../nbs/10b_recipes.ipynb #9ad82936
 def _bundled_clips(**kw) -> list:
-    try: from dms.bundled import bundled_clips
-    except ImportError: from dms.data import bundled_clips
-    return _call(bundled_clips, **kw)
+    from dms.bundled import bundled_clips
+    return bundled_clips(**kw)
 
 def _shard_clips(root) -> list:
     "Clips read back from a `dms prepare` folder (positions memory-mapped until featurized)."
@@ -84,8 +77,7 @@ def load_dataset(spec: str = "bundled", split: str = "train", seed: int = 0, bod
     if kind == "shards": return _shard_clips(Path(arg) / split if (Path(arg) / split / "index.json").is_file() else arg)
     from dms import loaders
     kw = dict(split=split, body_model=body_model, skip_bad=skip_bad)   # seeded splits keep the loaders' own seed
-    if hasattr(loaders, "load_records"): records = loaders.load_records(kind, arg, **kw)   # the loaders' one entry point
-    else: records = _call(getattr(loaders, f"load_{kind}"), arg, **kw)
+    records = loaders.load_records(kind, arg, **kw)                   # the loaders' one entry point
     if getattr(records, "skipped", None): log.warning("--data %s: skipped %d bad file(s)", spec, len(records.skipped))
     if not records: raise ValueError(f"--data {spec!r}: no clips in split {split!r}")
     return [as_clip(r, spec) for r in records]
