@@ -146,12 +146,13 @@ def _walk(t, rng, pace=None, speed=None, turn_deg=None, wave=None, _amp=None):
     phase = 2 * np.pi * (cadence / 2) * t + rng.uniform(0, 2 * np.pi)
     p, ramp = _stand(t, rng), _smooth(t / 0.6)
     for side, ph in (("left", phase), ("right", phase + np.pi)):
-        # the knee bends while the thigh swings forward, as sqrt-like as the foot's speed is linear in cos: the foot stays
-        # clear of the floor until it has stopped moving forward (a cos^2 bend set it down while still sliding)
-        swing = np.maximum(0, np.cos(ph)) ** 0.2
+        # the knee bends while the thigh swings forward, smoothly (a sharper cos^0.2 bend snapped the knee in one frame
+        # at each lift-off and landing, and the pinned stance foot threw the pelvis 0.5 m back); toes up while the leg
+        # is forward, so the foot lands on its heel and rolls flat by mid-stance
+        swing = _smooth(np.cos(ph))
         hip = ramp * amp * np.sin(ph)
         push = 5.0 * (1 - np.cos(np.minimum(hip, 0.0)))      # heel rises as the leg goes behind: pivot on the toes
-        _leg(p, side, hip, ramp * (0.1 + (0.5 + 1.2 * amp + 0.6 * fast) * swing), ramp * 0.2 * swing - push)
+        _leg(p, side, hip, ramp * (0.1 + (0.5 + 1.2 * amp + 0.6 * fast) * swing), ramp * (0.2 * swing + 0.3 * np.maximum(0, np.sin(ph))) - push)
         _arm(p, "right" if side == "left" else "left", forward=ramp * (0.7 + 0.3 * fast) * amp * np.sin(ph),
              elbow=0.25 + 0.2 * ramp * amp + 1.1 * fast * ramp)
     p.turn(0, "y", 0.08 * ramp * np.sin(phase)).turn(6, "y", -0.08 * ramp * np.sin(phase)).turn(3, "x", 0.05 * speed)
