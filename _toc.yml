@@ -36,6 +36,7 @@ parts:
   - caption: Tokenizers
     chapters:
       - file: nbs/05_vqvae
+      - file: nbs/05d_tokenizer_training
       - file: nbs/05a_global
       - file: nbs/05b_train
       - file: nbs/05c_checkpoint
@@ -52,6 +53,8 @@ parts:
       - file: nbs/08b_ablations
       - file: nbs/08c_harness
       - file: nbs/08d_controls
+      - file: nbs/08e_t2m_eval
+      - file: nbs/08f_parts
   - caption: Seeing motion
     chapters:
       - file: nbs/09_viewer

@@ -5,6 +5,7 @@
 # %% ../nbs/04a_audio.ipynb #61477b5d
 from __future__ import annotations
 import hashlib, io, json, os, warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, asdict
 from pathlib import Path
 import numpy as np
@@ -19,8 +20,9 @@ FPS = 30.0  # the motion frame rate every feature is delivered at
 
 # %% auto #0
 __all__ = ['FPS', 'load_audio', 'prepare_wave', 'beat_times', 'click_track', 'synth_beat_track', 'natural_frames', 'fit_frames',
-           'AudioFeatures', 'LibrosaFeatures', 'resample_frames', 'EncodecFeatures', 'load_encodec', 'tiny_encodec',
-           'load_clap', 'ClapFeatures', 'tiny_clap', 'get_audio_features', 'fit_audio_stats']
+           'AudioFeatures', 'LibrosaFeatures', 'cached_cqt_filters', 'resample_frames', 'EncodecFeatures',
+           'load_encodec', 'tiny_encodec', 'load_clap', 'ClapFeatures', 'tiny_clap', 'get_audio_features',
+           'fit_audio_stats']
 
 # %% ../nbs/04a_audio.ipynb #c4e63129
 def _source_name(src) -> str:
@@ -188,10 +190,35 @@ class LibrosaFeatures(AudioFeatures):
     def settings(self) -> dict: return {"name": self.name, **asdict(self)}
 
 # %% ../nbs/04a_audio.ipynb #6e8a0055
+_CQT_FILTERS: dict = {}   # librosa's CQT filter bank by its arguments (librosa rebuilds it on every call)
+
+def _memo_filters(build):
+    "Wrap librosa's `__vqt_filter_fft(sr, freqs, ...)`: the same arguments give the same filters, built once."
+    def cached(sr, freqs, *args, **kw):
+        key = (float(sr), np.asarray(freqs).tobytes(), args,
+               tuple(sorted((k, v.tobytes() if isinstance(v, np.ndarray) else v) for k, v in kw.items())))
+        if key not in _CQT_FILTERS:
+            if len(_CQT_FILTERS) >= 512: _CQT_FILTERS.pop(next(iter(_CQT_FILTERS)))   # bounded: tunings vary
+            _CQT_FILTERS[key] = build(sr, freqs, *args, **kw)
+        basis, n_fft, lengths = _CQT_FILTERS[key]
+        return basis.copy(), n_fft, lengths.copy()   # librosa rescales the basis in place
+    cached._dms_memo = True
+    return cached
+
+@contextmanager
+def cached_cqt_filters():
+    "Within the block, librosa's CQT reuses its filter banks (3/4 of `chroma_cens`'s time on a 3 s clip); same numbers."
+    from librosa.core import constantq as cq
+    build = getattr(cq, "__vqt_filter_fft")
+    if getattr(build, "_dms_memo", False): yield; return       # already inside such a block
+    setattr(cq, "__vqt_filter_fft", _memo_filters(build))
+    try: yield
+    finally: setattr(cq, "__vqt_filter_fft", build)
+
 @patch
 def compute(self: LibrosaFeatures, wave: np.ndarray, sample_rate: int) -> np.ndarray:
     "Features (natural_frames, dim) of a mono wave: onset envelope, MFCC, chroma CENS, onset peaks, beats."
-    with warnings.catch_warnings():   # short clips: CQT's low octaves warn that n_fft > signal; harmless here
+    with warnings.catch_warnings(), cached_cqt_filters():   # short clips: CQT's low octaves warn that n_fft > signal
         warnings.filterwarnings("ignore", message="n_fft=.* is too large", category=UserWarning)
         warnings.filterwarnings("ignore", message="Trying to estimate tuning from empty", category=UserWarning)
         return _librosa_features(self, wave, sample_rate)
@@ -200,8 +227,10 @@ def _librosa_features(self, wave, sample_rate):
     import librosa
     y, sr = prepare_wave(wave, sample_rate, self.sample_rate)
     hop = self.hop_length
-    env = librosa.onset.onset_strength(y=y, sr=sr, hop_length=hop)                         # (t,)
-    mfcc = librosa.feature.mfcc(y=y, sr=sr, n_mfcc=self.n_mfcc, hop_length=hop).T          # (t, 20)
+    # onset strength and MFCC both start from the same log-mel spectrogram (librosa's defaults): compute it once
+    S = librosa.power_to_db(librosa.feature.melspectrogram(y=y, sr=sr, hop_length=hop))  # (128, t)
+    env = librosa.onset.onset_strength(S=S, sr=sr, hop_length=hop)                        # (t,)
+    mfcc = librosa.feature.mfcc(S=S, n_mfcc=self.n_mfcc).T                                 # (t, 20)
     chroma = librosa.feature.chroma_cens(y=y, sr=sr, hop_length=hop, n_chroma=self.n_chroma).T  # (t, 12)
     peaks = librosa.onset.onset_detect(onset_envelope=env, sr=sr, hop_length=hop)
     _, beats = librosa.beat.beat_track(onset_envelope=env, sr=sr, hop_length=hop, start_bpm=self.start_bpm,

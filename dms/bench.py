@@ -5,7 +5,7 @@ baseline of the same width and depth, counts FLOPs, and compares with the machin
 
 # %% ../nbs/07a_bench.ipynb #c3ad76c2
 from __future__ import annotations
-import argparse, json, math, statistics, sys, time
+import argparse, json, math, os, statistics, sys, time
 from contextlib import contextmanager
 import torch
 import torch.nn as nn
@@ -16,9 +16,9 @@ from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinu
 from .sampling import sample
 
 # %% auto #0
-__all__ = ['PROMPTS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops', 'matmul_gflops', 'bench_sampling',
-           'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform', 'current_rss_mb', 'bench_stream',
-           'bench_representation', 'main']
+__all__ = ['CLOCKS', 'PROMPTS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops', 'matmul_gflops',
+           'bench_sampling', 'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform', 'current_rss_mb',
+           'bench_stream', 'bench_representation', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -57,17 +57,18 @@ def ar_sample(model: ARBaseline, num_tokens: int, text, text_mask, temperature: 
     cfg, K = model.cfg, model.cfg.num_streams
     b, L = text.shape[0], num_tokens * K
     gen = torch.Generator().manual_seed(seed)
-    ctx = rearrange(text, "b m d -> b m d")
+    dt = model.head.weight.dtype                                            # float32, or a bfloat16 copy
+    ctx = text.to(dt)
     kvs = [blk.cross.project_kv(ctx, text_mask) for blk in model.blocks]
     caches = [dict() for _ in model.blocks]
-    pe = sinusoid(L, cfg.dim)                                               # (L, d)
+    pe = sinusoid(L, cfg.dim, dtype=dt)                                     # (L, d)
     prev = torch.full((b,), cfg.num_codes, dtype=torch.long)                # start token of stream 0
     out = torch.empty(b, L, dtype=torch.long)
     for i in range(L):
         stream = i % K
         x = (model.emb(prev + stream * (cfg.num_codes + 1)) + pe[i])[:, None]   # (b, 1, d)
         for blk, kv, cache in zip(model.blocks, kvs, caches): x = blk(x, cache, kv)
-        logits = model.head(model.norm(x[:, 0]))                             # (b, c)
+        logits = model.head(model.norm(x[:, 0])).float()                     # (b, c)
         u = torch.rand(logits.shape, generator=gen).clamp(1e-10, 1.0)
         prev = (logits / temperature - torch.log(-torch.log(u))).argmax(-1)  # Gumbel-max sample
         out[:, i] = prev
@@ -92,24 +93,27 @@ def count_flops():
         res["flops"] = fc.get_total_flops() + attn[0]
 
 # %% ../nbs/07a_bench.ipynb #cf0b8b13
-def _median_ms(fn, repeats: int) -> float:
-    times = []
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}   # cpu: this process's CPU time (shared machines)
+
+def _median_ms(fn, repeats: int, clock: str = "wall") -> float:
+    tick, times = CLOCKS[clock], []
     for _ in range(repeats):
-        t0 = time.perf_counter(); fn(); times.append((time.perf_counter() - t0) * 1e3)
+        t0 = tick(); fn(); times.append((tick() - t0) * 1e3)
     return statistics.median(times)
 
-def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32) -> float:
+def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32, clock: str = "wall") -> float:
     "GFLOP/s of `(m, k) @ (k, n)` (median of `repeats` runs after a warm-up)."
     a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
     torch.matmul(a, b)
-    return 2 * m * k * n / (_median_ms(lambda: torch.matmul(a, b), repeats) * 1e-3) / 1e9
+    return 2 * m * k * n / (_median_ms(lambda: torch.matmul(a, b), repeats, clock) * 1e-3) / 1e9
 
 # %% ../nbs/07a_bench.ipynb #d8f19930
 def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24, repeats: int = 3,
                    guidance: float = 6.0, use_critic: bool = True, bf16: bool = False, window: int = 0,
-                   text_len: int = 16, seed: int = 0, ar: bool = True) -> dict:
-    "Time the masked sampler and the AR baseline; returns the JSON-able result dict."
+                   text_len: int = 16, seed: int = 0, ar: bool = True, clock: str = "wall") -> dict:
+    "Time the masked sampler and the AR baseline (`clock` 'wall' or 'cpu'); returns the JSON-able result dict."
     from dms.sampling import sample_long
+    if clock not in CLOCKS: raise ValueError(f"clock must be one of {list(CLOCKS)}, got {clock!r}")
     torch.manual_seed(seed)
     cfg = generator_config(config)
     model = MotionGenerator(cfg).eval()
@@ -121,19 +125,24 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     run = (lambda st=None: sample_long(model, n, window=window, stats=st, **kw)) if window else \
           (lambda st=None: sample(model, n, stats=st, **kw))
     st = {}; run(st)                                                     # warm-up, counts evaluations
-    mlm_ms = _median_ms(run, repeats)
+    mlm_ms = _median_ms(run, repeats, clock)
     with count_flops() as fl: run()
     res = dict(config=config, seconds=seconds, steps=steps, mlm_ms=round(mlm_ms, 2), mlm_evals=st["evals"])
     if ar:
         base = ARBaseline(cfg).eval(); ast = {}                          # float32 (its steps are memory-bound)
         ar_sample(base, n, text, mask, stats=ast)
-        res.update(ar_ms=round(_median_ms(lambda: ar_sample(base, n, text, mask), max(1, repeats)), 2), ar_evals=ast["evals"])
+        ar_ms = _median_ms(lambda: ar_sample(base, n, text, mask), max(1, repeats), clock)
+        res.update(ar_ms=round(ar_ms, 2), ar_evals=ast["evals"], ar_over_mlm=round(ar_ms / mlm_ms, 2))
+        if bf16:                                                         # the baseline in bfloat16 too, for fairness
+            base = base.to(torch.bfloat16); ar_sample(base, n, text, mask)
+            res.update(ar_bf16_ms=round(_median_ms(lambda: ar_sample(base, n, text, mask), max(1, repeats), clock), 2))
     else: res.update(ar_ms=None, ar_evals=n * cfg.num_streams)
     rows = 2 * n * cfg.num_streams if guidance else n * cfg.num_streams
-    res.update(mlm_gflops=round(fl["flops"] / (mlm_ms * 1e-3) / 1e9, 2),
-               matmul_gflops=round(matmul_gflops(rows, cfg.dim, cfg.ff_mult * cfg.dim,
-                                                 dtype=torch.bfloat16 if bf16 else torch.float32), 2),
-               params=model.num_params(), threads=torch.get_num_threads(), bf16=bf16, window=window or None)
+    mm = matmul_gflops(rows, cfg.dim, cfg.ff_mult * cfg.dim, dtype=torch.bfloat16 if bf16 else torch.float32, clock=clock)
+    gf = fl["flops"] / (mlm_ms * 1e-3) / 1e9
+    res.update(mlm_gflops=round(gf, 2), matmul_gflops=round(mm, 2), efficiency=round(gf / mm, 2),
+               params=model.num_params(), threads=torch.get_num_threads(), bf16=bf16, window=window or None,
+               clock=clock, load_avg=round(os.getloadavg()[0], 2))
     return res
 
 # %% ../nbs/07a_bench.ipynb #2eef9183
@@ -238,8 +247,10 @@ def _add_sampling(sub):
     p.add_argument("--window", type=int, default=0, help="long-form windows of this many tokens (0: one window)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--no-ar", action="store_true", help="skip the autoregressive baseline")
+    p.add_argument("--clock", default="wall", choices=list(CLOCKS),
+                   help="wall time, or this process's CPU time (steadier on a shared machine; use with --threads 1)")
     p.set_defaults(func=lambda a: bench_sampling(a.config, a.seconds, a.steps, a.repeats, a.guidance, not a.no_critic,
-                                                 a.bf16, a.window, ar=not a.no_ar))
+                                                 a.bf16, a.window, ar=not a.no_ar, clock=a.clock))
 
 def _pipeline_options(p):
     "Options shared by the benchmarks that run a whole pipeline (longform, stream)."

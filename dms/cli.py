@@ -10,7 +10,7 @@ from pathlib import Path
 log = logging.getLogger("dms.cli")   # not dms.core.get_logger: importing dms.core loads torch, and `dms --help` stays fast
 
 # %% auto #0
-__all__ = ['log', 'FORMATS', 'RIGS', 'PARTS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'cmd_generate',
+__all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'cmd_generate',
            'cmd_render', 'cmd_demo', 'cmd_info', 'cmd_train', 'cmd_prepare', 'cmd_evaluate', 'cmd_stream',
            'build_parser', 'main']
 
@@ -25,7 +25,8 @@ RIGS = ("smplx", "mixamo", "unreal")  # BVH/glTF joint naming and rest pose (dms
 def _check_out(path) -> Path:
     path = Path(path)
     if path.suffix.lower() not in FORMATS:
-        raise ValueError(f"--out {str(path)!r}: unknown format {path.suffix or '(no suffix)'!r}; use one of {', '.join(FORMATS)}")
+        raise ValueError(f"--out {str(path)!r}: unknown format {path.suffix or '(no suffix)'!r}; "
+                         f"use one of {', '.join(FORMATS)}")
     if not path.parent.exists(): raise FileNotFoundError(f"--out {str(path)!r}: folder {str(path.parent)!r} does not exist")
     return path
 
@@ -42,7 +43,8 @@ def write_motion(motion, path, rig: str | None = None) -> Path:
         elif suffix == ".png": motion.to_png(tmp)
         elif suffix == ".html": motion.to_html(tmp)
         elif suffix == ".json":
-            Path(tmp).write_text(json.dumps({"fps": motion.fps, "skeleton": motion.skeleton, "positions": motion.positions.round(5).tolist()}))
+            Path(tmp).write_text(json.dumps({"fps": motion.fps, "skeleton": motion.skeleton,
+                                             "positions": motion.positions.round(5).tolist()}))
         if os.path.getsize(tmp) == 0: raise RuntimeError(f"writing {path} produced an empty file")
         os.replace(tmp, path)
     except BaseException:
@@ -51,15 +53,16 @@ def write_motion(motion, path, rig: str | None = None) -> Path:
     return path
 
 # %% ../nbs/10a_cli.ipynb #75d56359
-PARTS = ("body", "left_hand", "right_hand")
-
 def parse_part_texts(items) -> dict:
     "['body=walks', 'left_hand=waves'] -> {'body': 'walks', 'left_hand': 'waves'}; raise ValueError on bad items."
+    from dms.skeleton import PARTS   # here, not at the top: `dms --help` does not load torch
     out = {}
     for it in items or []:
-        if "=" not in it: raise ValueError(f"--part-text {it!r}: expected PART=TEXT with PART one of {', '.join(PARTS)}")
+        if "=" not in it: raise ValueError(f"--part-text {it!r}: expected PART=TEXT with PART one "
+                                           f"of {', '.join(PARTS)}")
         part, text = it.split("=", 1); part = part.strip()
-        if part not in PARTS: raise ValueError(f"--part-text {it!r}: unknown part {part!r}; expected one of {', '.join(PARTS)}")
+        if part not in PARTS: raise ValueError(f"--part-text {it!r}: unknown part {part!r}; "
+                                               f"expected one of {', '.join(PARTS)}")
         if not text.strip(): raise ValueError(f"--part-text {it!r}: the text for {part} is empty")
         out[part] = text.strip()
     return out
@@ -72,11 +75,14 @@ def read_timeline(path) -> list[dict]:
     except json.JSONDecodeError as e: raise ValueError(f"--timeline {str(path)!r}: not valid JSON ({e.msg} at line {e.lineno})") from e
     spans = data.get("spans") if isinstance(data, dict) else data
     if not isinstance(spans, list) or not spans: raise ValueError(f"--timeline {str(path)!r}: expected a non-empty list of spans")
+    from dms.skeleton import PARTS
     out = []
     for i, s in enumerate(spans):
         if not isinstance(s, dict) or not {"start", "end", "text"} <= set(s):
-            raise ValueError(f"--timeline {str(path)!r}: span {i} must be an object with start, end and text, got {s!r}")
-        out.append(dict(start=float(s["start"]), end=float(s["end"]), text=str(s["text"]), parts=tuple(s.get("parts", PARTS))))
+            raise ValueError(f"--timeline {str(path)!r}: span {i} must be an object with start, "
+                             f"end and text, got {s!r}")
+        out.append(dict(start=float(s["start"]), end=float(s["end"]), text=str(s["text"]),
+                        parts=tuple(s.get("parts", PARTS))))
     return out
 
 # %% ../nbs/10a_cli.ipynb #150218cb
@@ -95,7 +101,8 @@ def cmd_generate(args):
     part_text = parse_part_texts(args.part_text)
     timeline = read_timeline(args.timeline) if args.timeline else None
     if not (args.text or args.audio or timeline or part_text):
-        log.info("no --text, --audio, --timeline or --part-text given: generating unconditioned motion")
+        log.info("no --text, --audio, --timeline or --part-text given: generating unconditioned "
+                 "motion")
     pipe = _pipeline(args)
     motion = pipe(text=args.text, audio=_audio_arg(args), seconds=args.seconds, timeline=timeline, part_text=part_text or None,
                   negative_text=args.negative_text, steps=args.steps, guidance=args.guidance, temperature=args.temperature,
@@ -117,7 +124,8 @@ def cmd_render(args):
         if missing: raise ValueError(f"{str(src)!r}: not a smplx52 BVH (as dms writes): missing joints {missing[:4]}...; "
                                      "retarget other rigs with dms.data first")
         motion = Motion(bvh.positions_of(names), fps=bvh.fps)
-    else: raise ValueError(f"{str(src)!r}: cannot read {src.suffix!r} files; expected .npy (frames, 52, 3) or .bvh")
+    else: raise ValueError(f"{str(src)!r}: cannot read {src.suffix!r} files; expected .npy "
+                           f"(frames, 52, 3) or .bvh")
     write_motion(motion, args.out, rig=args.rig)
     print(f"wrote {args.out}")
 
@@ -131,7 +139,8 @@ def cmd_demo(args):
     sr = 22050
     sf.write(wav, synth_beat_track(bpm=args.bpm, seconds=args.seconds, sample_rate=sr, seed=args.seed), sr)
     pipe = _pipeline(args)
-    motion = pipe(text=args.text, audio=str(wav), seconds=args.seconds, seed=args.seed, steps=args.steps, progress=not args.quiet)
+    motion = pipe(text=args.text, audio=str(wav), seconds=args.seconds, seed=args.seed,
+                  steps=args.steps, progress=not args.quiet)
     for suffix in (".npy", ".bvh", ".mp4", ".html"): write_motion(motion, out/f"demo{suffix}")
     print(f"demo: {args.text!r} + a {args.bpm:g} BPM beat -> {out}/demo.{{npy,bvh,mp4,html}} "
           f"({motion.positions.shape[0]} frames, {time.time() - t0:.1f} s)")
@@ -144,7 +153,7 @@ def cmd_info(args):
     print(describe_pretrained(args.checkpoint))
 
 # %% ../nbs/10a_cli.ipynb #6a9d2553
-TRAINABLE = ("tokenizer", "global", "generator", "evaluator")
+TRAINABLE = ("tokenizer", "global", "generator", "evaluator")   # mirror of recipes.TRAINABLE (no torch at --help)
 
 def cmd_train(args):
     "Train one part of the pipeline (or `all` of them, in order) from a recipe and save it under --out."
@@ -173,7 +182,8 @@ def cmd_evaluate(args):
     from dms.recipes import evaluate_pipeline
     table = evaluate_pipeline(args.checkpoint, data=args.data, repeats=args.repeats, max_texts=args.max_texts, steps=args.steps,
                               seed=args.seed, device=args.device, out=args.out, progress=not args.quiet,
-                              body_model=args.body_model, skip_bad=args.skip_bad, clean_feet=args.clean_feet)
+                              body_model=args.body_model, skip_bad=args.skip_bad, clean_feet=args.clean_feet,
+                              evaluator_dir=args.evaluator)
     print(table)
 
 # %% ../nbs/10a_cli.ipynb #8889e7f9
@@ -201,34 +211,46 @@ def cmd_stream(args):
     for i, piece in enumerate(pieces):
         path = write_motion(piece, out / f"piece_{i:05d}.npy")
         start = piece.conditions["start_frame"]
-        if not args.quiet: print(f"{path}: frames {start}..{start + len(piece.positions)}", flush=True)
+        if not args.quiet: print(f"{path}: frames {start}..{start + len(piece.positions)}",
+                                 flush=True)
 
 def _add_stream(sub):
     s = sub.add_parser("stream", help="motion that follows audio as it arrives (a file or stdin) -> one .npy per piece",
                        description=cmd_stream.__doc__,
                        epilog="Example: sox song.wav -t f32 -c 1 -r 22050 - | dms stream --audio - --sample-rate 22050 --out live")
-    s.add_argument("--audio", required=True, metavar="FILE|-", help="audio file, or - for raw mono float32 PCM on stdin")
-    s.add_argument("--sample-rate", type=int, default=None, help="sample rate of the PCM on stdin (Hz; needed with -)")
-    s.add_argument("--out", required=True, metavar="DIR", help="folder for piece_00000.npy, ... (created if missing)")
+    s.add_argument("--audio", required=True, metavar="FILE|-",
+                   help="audio file, or - for raw mono float32 PCM on stdin")
+    s.add_argument("--sample-rate", type=int, default=None,
+                   help="sample rate of the PCM on stdin (Hz; needed with -)")
+    s.add_argument("--out", required=True, metavar="DIR",
+                   help="folder for piece_00000.npy, ... (created if missing)")
     s.add_argument("--text", default=None, help="the text prompt")
-    s.add_argument("--timeline", default=None, metavar="FILE.json", help="prompts that change over time (as for generate)")
-    s.add_argument("--lookahead", type=float, default=1.0, help="seconds of audio heard past the motion made (default 1)")
-    s.add_argument("--chunk", type=float, default=1.0, help="seconds of audio read per chunk (default 1)")
-    _sampling(s); _common(s); s.set_defaults(func=cmd_stream)
+    s.add_argument("--timeline", default=None, metavar="FILE.json",
+                   help="prompts that change over time (as for generate)")
+    s.add_argument("--lookahead", type=float, default=1.0,
+                   help="seconds of audio heard past the motion made (default 1)")
+    s.add_argument("--chunk", type=float, default=1.0,
+                   help="seconds of audio read per chunk (default 1)")
+    # a stream commits only 7-8 new tokens per window: 8 steps keep p50 latency under 150 ms (10c_stream)
+    _sampling(s, steps=8); _common(s); s.set_defaults(func=cmd_stream)
 
 # %% ../nbs/10a_cli.ipynb #d80ae553
 def _common(p, checkpoint=True, seed: int | None = 0, device: bool = True):
     if checkpoint: p.add_argument("--checkpoint", metavar="DIR", default=None,
                                   help="folder of saved parts (default: the bundled tiny model inside the package)")
-    if device: p.add_argument("--device", default=None, help="cpu (default), cuda, cuda:1, mps or auto")
+    if device: p.add_argument("--device", default=None,
+                              help="cpu (default), cuda, cuda:1, mps or auto")
     p.add_argument("--seed", type=int, default=seed, help="random seed: the same inputs and seed give the same result "
                    + ("(default 0)" if seed is not None else "(default: the recipe's)"))
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
-def _sampling(p):
-    p.add_argument("--steps", type=int, default=24, help="parallel decoding steps (paper: 24; 12 is faster) (default 24)")
-    p.add_argument("--guidance", type=float, default=6.0, help="classifier-free guidance scale s in g = (1+s)c - s u (default 6)")
-    p.add_argument("--temperature", type=float, default=0.4, help="sampling temperature, annealed over the steps (default 0.4)")
+def _sampling(p, steps: int = 24):
+    p.add_argument("--steps", type=int, default=steps,
+                   help=f"parallel decoding steps (paper: 24; 12 is faster) (default {steps})")
+    p.add_argument("--guidance", type=float, default=6.0,
+                   help="classifier-free guidance scale s in g = (1+s)c - s u (default 6)")
+    p.add_argument("--temperature", type=float, default=0.4,
+                   help="sampling temperature, annealed over the steps (default 0.4)")
 
 def build_parser() -> argparse.ArgumentParser:
     fmts = "; ".join(f"{k} {v}" for k, v in FORMATS.items())
@@ -242,17 +264,25 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("generate", help="generate motion from text, audio, per-part prompts or a timeline",
                        description="Generate a motion and write it to --out. " + cmd_generate.__doc__,
                        epilog=f"Output formats (from the suffix of --out): {fmts}. Example: dms generate --text 'a person jumps' --seconds 4 --out jump.mp4")
-    g.add_argument("--text", help="what the whole body should do, e.g. 'a person waves the left hand'")
-    g.add_argument("--audio", metavar="FILE", help="music or speech (wav/flac/ogg, any rate, mono or stereo) that the motion follows")
-    g.add_argument("--seconds", type=float, default=8.0, help="length of the motion in seconds (default 8)")
-    g.add_argument("--timeline", metavar="FILE.json", help='prompts that change over time: [{"start": 0, "end": 20, "text": "...", "parts": ["body"]}, ...]')
-    g.add_argument("--part-text", action="append", metavar="PART=TEXT", help="a prompt for one part only (body, left_hand, right_hand); repeatable")
-    g.add_argument("--negative-text", metavar="TEXT", help="steer away from this description (replaces the unconditioned branch of guidance)")
-    g.add_argument("--no-critic", action="store_true", help="re-mask by confidence instead of the token critic")
+    g.add_argument("--text",
+                   help="what the whole body should do, e.g. 'a person waves the left hand'")
+    g.add_argument("--audio", metavar="FILE",
+                   help="music or speech (wav/flac/ogg, any rate, mono or stereo) that the motion follows")
+    g.add_argument("--seconds", type=float, default=8.0,
+                   help="length of the motion in seconds (default 8)")
+    g.add_argument("--timeline", metavar="FILE.json",
+                   help='prompts that change over time: [{"start": 0, "end": 20, "text": "...", "parts": ["body"]}, ...]')
+    g.add_argument("--part-text", action="append", metavar="PART=TEXT",
+                   help="a prompt for one part only (body, left_hand, right_hand); repeatable")
+    g.add_argument("--negative-text", metavar="TEXT",
+                   help="steer away from this description (replaces the unconditioned branch of guidance)")
+    g.add_argument("--no-critic", action="store_true",
+                   help="re-mask by confidence instead of the token critic")
     g.add_argument("--out", required=True, metavar="PATH", help="output file: " + " ".join(FORMATS))
     g.add_argument("--rig", choices=RIGS, default=None, help="joint names and rest pose of a .bvh/.glb: smplx (default), "
                    "mixamo (mixamorig:Hips, T-pose, cm) or unreal (pelvis, spine_01, A-pose, cm)")
-    g.add_argument("--clean-feet", action="store_true", help="pin planted feet and keep them above the floor (legs only change)")
+    g.add_argument("--clean-feet", action="store_true",
+                   help="pin planted feet and keep them above the floor (legs only change)")
     _sampling(g); _common(g); g.set_defaults(func=cmd_generate)
 
     _add_train(sub); _add_prepare(sub); _add_stream(sub)
@@ -262,31 +292,42 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="Quick run on a CPU: dms evaluate --repeats 3 --max-texts 64 --steps 12 --out eval.md")
     e.add_argument("--data", default="bundled:400", help="dataset whose test split is used, as for dms train (default bundled:400: "
                    "its held-out families give at least 32 test clips, one R-Precision batch)")
-    e.add_argument("--repeats", type=int, default=20, help="generations per caption, for the confidence intervals (default 20)")
-    e.add_argument("--max-texts", type=int, default=None, help="use at most this many test captions (default all)")
+    e.add_argument("--repeats", type=int, default=20,
+                   help="generations per caption, for the confidence intervals (default 20)")
+    e.add_argument("--max-texts", type=int, default=None,
+                   help="use at most this many test captions (default all)")
     e.add_argument("--steps", type=int, default=24, help="decoding steps (default 24)")
     e.add_argument("--out", metavar="PATH", default=None, help="also write the table: .json or .md")
-    e.add_argument("--clean-feet", action="store_true", help="score motion post-processed by clean feet (as generate --clean-feet)")
+    e.add_argument("--clean-feet", action="store_true",
+                   help="score motion post-processed by clean feet (as generate --clean-feet)")
+    e.add_argument("--evaluator", metavar="DIR", default=None, help="evaluator folder (default CHECKPOINT/evaluator), or t2m:DIR for "
+                   "Guo et al.'s HumanML3D evaluator from your own checkpoints/t2m and glove files (with --data humanml3d:DIR)")
     _data_options(e); _common(e); e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("render", help="render a motion file to video, still or interactive HTML",
                        description=cmd_render.__doc__, epilog=f"Formats: {fmts}")
     r.add_argument("input", metavar="IN", help="a .npy of positions (frames, 52, 3) or a .bvh")
     r.add_argument("--out", required=True, metavar="PATH", help="output file: " + " ".join(FORMATS))
-    r.add_argument("--rig", choices=RIGS, default=None, help="joint names and rest pose of a .bvh/.glb output (default smplx)")
-    r.add_argument("--fps", type=float, default=30.0, help="frame rate of a .npy input (default 30)")
+    r.add_argument("--rig", choices=RIGS, default=None,
+                   help="joint names and rest pose of a .bvh/.glb output (default smplx)")
+    r.add_argument("--fps", type=float, default=30.0,
+                   help="frame rate of a .npy input (default 30)")
     r.set_defaults(func=cmd_render)
 
     d = sub.add_parser("demo", help="the main job: text + a synthesized beat -> demo.npy, .bvh, .mp4, .html",
                        description=cmd_demo.__doc__ + " Offline, on a CPU, in well under a few minutes.")
-    d.add_argument("--out", required=True, metavar="DIR", help="folder for the demo files (created if missing)")
-    d.add_argument("--text", default="a person dances to the beat and waves the right hand", help="the text prompt")
-    d.add_argument("--bpm", type=float, default=120.0, help="tempo of the synthesized beat track (default 120)")
+    d.add_argument("--out", required=True, metavar="DIR",
+                   help="folder for the demo files (created if missing)")
+    d.add_argument("--text", default="a person dances to the beat and waves the right hand",
+                   help="the text prompt")
+    d.add_argument("--bpm", type=float, default=120.0,
+                   help="tempo of the synthesized beat track (default 120)")
     d.add_argument("--seconds", type=float, default=8.0, help="length in seconds (default 8)")
     d.add_argument("--steps", type=int, default=24, help="decoding steps (default 24)")
     _common(d); d.set_defaults(func=cmd_demo)
 
-    i = sub.add_parser("info", help="versions and the saved parts a checkpoint holds", description=cmd_info.__doc__)
+    i = sub.add_parser("info", help="versions and the saved parts a checkpoint holds",
+                       description=cmd_info.__doc__)
     _common(i); i.set_defaults(func=cmd_info)
     return ap
 
@@ -311,28 +352,37 @@ command resumes from it, and parts already trained with the same recipe are skip
 def _data_options(p):
     p.add_argument("--body-model", metavar="FILE", default=None, help="SMPL-X model file (.npz/.pkl) for formats stored as body-model "
                    "parameters (motionx smplx_322, aistpp, beat2, smplx); default: $DMS_BODY_MODEL")
-    p.add_argument("--skip-bad", action="store_true", help="skip (and count) unreadable or invalid files instead of stopping")
+    p.add_argument("--skip-bad", action="store_true",
+                   help="skip (and count) unreadable or invalid files instead of stopping")
 
 def _add_train(sub):
     t = sub.add_parser("train", help="train the tokenizer, global predictor, generator, evaluator, or all of them",
                        description=cmd_train.__doc__, epilog=_TRAIN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    t.add_argument("part", choices=(*TRAINABLE, "all"), help="which part to train; 'all' trains the four in order")
-    t.add_argument("--config", default="bundled", metavar="RECIPE", help="recipe name, preset or .toml/.json file (default bundled)")
-    t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one recipe value, e.g. lr=3e-4 (repeatable)")
+    t.add_argument("part", choices=(*TRAINABLE, "all"),
+                   help="which part to train; 'all' trains the four in order")
+    t.add_argument("--config", default="bundled", metavar="RECIPE",
+                   help="recipe name, preset or .toml/.json file (default bundled)")
+    t.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override one recipe value, e.g. lr=3e-4 (repeatable)")
     t.add_argument("--data", default=None, help="bundled, bundled:N, shards:DIR or FORMAT:DIR with FORMAT humanml3d, motionx, "
                                                 "aistpp, beat, beat2, smplx (default: the recipe's)")
-    t.add_argument("--out", required=True, metavar="DIR", help="pipeline folder: parts go to DIR/<part> (DIR/<part> itself also works)")
-    t.add_argument("--steps", type=int, default=None, help="optimizer steps of every part trained (default: the recipe's)")
+    t.add_argument("--out", required=True, metavar="DIR",
+                   help="pipeline folder: parts go to DIR/<part> (DIR/<part> itself also works)")
+    t.add_argument("--steps", type=int, default=None,
+                   help="optimizer steps of every part trained (default: the recipe's)")
     t.add_argument("--tokenizer", metavar="DIR", default=None, help="tokenizer for the generator's tokens (default: DIR/tokenizer, else the bundled one)")
-    t.add_argument("--no-resume", action="store_true", help="train from scratch even if --out holds checkpoints or finished parts")
+    t.add_argument("--no-resume", action="store_true",
+                   help="train from scratch even if --out holds checkpoints or finished parts")
     _data_options(t); _common(t, checkpoint=False, seed=None, device=False)   # no --device: the trainers place their models
     t.set_defaults(func=cmd_train)
 
 def _add_prepare(sub):
     p = sub.add_parser("prepare", help="write a dataset once as memory-mapped shards", description=cmd_prepare.__doc__,
                        epilog="Example: dms prepare --data motionx:~/MotionX --out shards/motionx; dms train all --data shards:shards/motionx --out m")
-    p.add_argument("--data", required=True, help="the dataset, as for dms train (FORMAT:DIR or bundled)")
-    p.add_argument("--out", required=True, metavar="SHARDS", help="folder to create, holding train/ and test/")
+    p.add_argument("--data", required=True,
+                   help="the dataset, as for dms train (FORMAT:DIR or bundled)")
+    p.add_argument("--out", required=True, metavar="SHARDS",
+                   help="folder to create, holding train/ and test/")
     p.add_argument("--overwrite", action="store_true", help="replace existing shard folders")
     _data_options(p); _common(p, checkpoint=False, device=False); p.set_defaults(func=cmd_prepare)
 
@@ -341,7 +391,8 @@ def main(argv=None) -> int:
     "Entry point of the `dms` console script."
     ap = build_parser()
     args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="dms: %(message)s")
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="dms: %(message)s")
     try:
         return args.func(args) or 0
     except (ValueError, FileNotFoundError, FileExistsError, KeyError) as e:
@@ -353,5 +404,6 @@ def main(argv=None) -> int:
         print(f"dms {args.command}: interrupted", file=sys.stderr); return 130
     except Exception as e:
         if args.debug: raise
-        print(f"dms {args.command}: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
+        print(f"dms {args.command}: internal error: {type(e).__name__}: {e} (run with --debug for "
+              f"the traceback)", file=sys.stderr)
         return 1

@@ -34,7 +34,8 @@ def pick_device(device: str | torch.device | None = None) -> torch.device:
         return torch.device("cpu")
     try: return torch.device(device)
     except (RuntimeError, TypeError) as e:
-        raise ValueError(f"device must be None, 'auto', 'cpu', 'cuda[:i]' or a torch.device, got {device!r}") from e
+        raise ValueError(f"device must be None, 'auto', 'cpu', 'cuda[:i]' or a torch.device, got "
+                         f"{device!r}") from e
 
 def module_device(module: torch.nn.Module) -> torch.device:
     "The device of `module`'s first parameter or buffer (CPU for a module with neither)."
@@ -55,11 +56,13 @@ def check_array(x, name: str = "array", ndim: int | None = None, shape: tuple | 
     if isinstance(x, torch.Tensor): x = x.detach().cpu().numpy()
     try: a = np.asarray(x) if dtype is None else np.asarray(x, dtype=dtype)
     except (ValueError, TypeError) as e: raise ValueError(f"{name} must be array-like, got {type(x).__name__}: {e}") from e
-    if a.dtype == object: raise ValueError(f"{name} must be a numeric array, got an object array (ragged or mixed input?)")
+    if a.dtype == object: raise ValueError(f"{name} must be a numeric array, got an object array "
+                                           f"(ragged or mixed input?)")
     if ndim is not None and a.ndim != ndim: raise ValueError(f"{name} must have {ndim} dimensions, got shape {a.shape}")
     _check_shape(a.shape, shape, name)
     if min_len is not None and (a.ndim == 0 or a.shape[0] < min_len):
-        raise ValueError(f"{name} needs at least {min_len} entries along axis 0, got shape {a.shape}")
+        raise ValueError(f"{name} needs at least {min_len} entries along axis 0, got shape "
+                         f"{a.shape}")
     if finite and np.issubdtype(a.dtype, np.number) and not np.isfinite(a).all():
         bad = int((~np.isfinite(a)).sum())
         raise ValueError(f"{name} contains {bad} NaN or infinite value(s); expected finite numbers")

@@ -15,55 +15,12 @@ from .skeleton import get_skeleton
 _log = get_logger("loaders")
 
 # %% auto #0
-__all__ = ['Record', 'Records', 'collect_records', 'load_plain_array', 'read_caption_file', 'read_textgrid', 'seeded_split',
-           'resample_positions']
+__all__ = ['Records', 'collect_records', 'load_plain_array', 'read_caption_file', 'read_textgrid', 'seeded_split',
+           'resample_positions', 'Record']
 
 # %% ../nbs/03c0_dataset_records.ipynb #ae1125e1
-@dataclass
-class Record:
-    "One motion of a loaded dataset: positions on a named skeleton (always set), captions, audio, words, provenance."
-    name: str                              # dataset-relative id, e.g. '000021' or '000021#1.5-4.0'
-    captions: list                         # all captions of this motion (at least one)
-    fps: float                             # frames per second of `positions` (and `features`)
-    positions: np.ndarray | None = None    # (T, J, 3) float32 global joint positions on `skeleton`, meters, y up
-    skeleton: str = "smplx52"              # registry name: 'smplx52' whole body, 't2m22' HumanML3D body-only
-    # (T, D) the dataset's own features when it ships them (HumanML3D, Motion-X)
-    features: np.ndarray | None = None
-    audio: np.ndarray | None = None        # (samples,) mono float32 starting at frame 0
-    sample_rate: int | None = None         # Hz of `audio`
-    words: list = field(default_factory=list)  # (start_s, end_s, word) of a timed transcript
-    source: str = ""                       # 'humanml3d', 'motionx', 'aistpp', 'beat', 'beat2', 'smplx'
-    path: str = ""                         # the file the motion was read from (provenance, error messages)
-    audio_path: str = ""                   # the audio file, when there is one
-    params: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        where = self.path or self.name
-        if self.positions is None:
-            raise ValueError(f"{where}: a Record needs positions (T, J, 3) on skeleton {self.skeleton!r}")
-        J = get_skeleton(self.skeleton).num_joints
-        p = check_array(self.positions, f"{where}: positions", ndim=3, shape=(None, J, 3), min_len=1, finite=False)
-        bad = np.flatnonzero(~np.isfinite(p).reshape(len(p), -1).all(1))
-        if len(bad):
-            raise ValueError(f"{where}: positions contain NaN/inf at {len(bad)} frame(s), first {bad[:5].tolist()}")
-        self.positions = p.astype(np.float32)
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise ValueError(f"{where}: fps must be positive, got {self.fps!r}")
-        if isinstance(self.captions, str): self.captions = [self.captions]
-        if not self.captions or not all(isinstance(c, str) and c.strip() for c in self.captions):
-            raise ValueError(f"{where}: captions must be a non-empty list of non-empty strings, got "
-                f"{self.captions!r}")
-        if self.features is not None and len(self.features) != len(p):
-            raise ValueError(f"{where}: {len(self.features)} feature frames but {len(p)} position frames")
-
-    @property
-    def motion(self) -> np.ndarray:
-        "The per-frame motion array: features (T, D) when shipped, else positions flattened to (T, J*3)."
-        return self.features if self.features is not None else self.positions.reshape(len(self.positions), -1)
-    @property
-    def num_frames(self) -> int: return len(self.positions)
-    @property
-    def joint_names(self) -> tuple: return get_skeleton(self.skeleton).joint_names
+from .record import Record   # the one record type, shared with the bundled clips (`Clip` is the same type)
+_all_ = ["Record"]
 
 # %% ../nbs/03c0_dataset_records.ipynb #0138f0ca
 @patch

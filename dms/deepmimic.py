@@ -169,7 +169,7 @@ def retarget_globals(P: np.ndarray, G: np.ndarray, rest: np.ndarray) -> tuple[np
     local = np.empty_like(Gt)
     local[:, 0] = Gt[:, 0]
     for j in range(1, 22): local[:, j] = np.swapaxes(Gt[:, sk.parents[j]], -1, -2) @ Gt[:, j]
-    local[:, 22:37], local[:, 37:52] = finger_rotations("left", "relaxed"), finger_rotations("right", "relaxed")
+    for side in ("left", "right"): local[:, sk.part_slice(f"{side}_hand")] = finger_rotations(side, "relaxed")
     leg_t = np.linalg.norm(rest[[4, 7]], axis=-1).sum()
     leg_s = np.linalg.norm(dm_offsets()[[4, 5]], axis=-1).sum()
     return local, P[:, 0] * (leg_t / leg_s)

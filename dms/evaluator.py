@@ -26,8 +26,8 @@ WHOLE_DIM = FeatureLayout("smplx52", "gpvc").dim
 __all__ = ['log', 'BODY_DIM', 'WHOLE_DIM', 'EvaluatorConfig', 'evaluator_config', 'sinusoid', 'SeqEncoder', 'MotionDecoder',
            'info_nce', 'kl_gauss', 'Evaluator', 'body_features', 'pad_motions', 'evaluator_loss', 'clip_items',
            'data_version', 'batch_iterator', 'fit_normalizer', 'train_evaluator', 'save_evaluator', 'load_evaluator',
-           'pretrained_dir', 'default_evaluator', 'default_retriever', 'text_motion_scores', 'Reranked',
-           'retriever_clips', 'train_retriever']
+           'default_evaluator', 'default_retriever', 'text_motion_scores', 'Reranked', 'retriever_clips',
+           'train_retriever']
 
 # %% ../nbs/08a_evaluator.ipynb #91670507
 @dataclass(frozen=True)
@@ -228,13 +228,18 @@ def evaluator_loss(model: Evaluator, batch: dict) -> dict:
     return {"loss": loss, **{k: float(v.detach()) for k, v in out.items()}}
 
 # %% ../nbs/08a_evaluator.ipynb #c5c997c8
+from .record import Record
+
 def clip_items(dataset) -> list[tuple[str, np.ndarray, list[str]]]:
     "(name, body features (t, 137), captions) for every clip (`.positions`/`.captions`) or (features, captions) pair."
     items = []
     for i, d in enumerate(dataset):
-        if hasattr(d, "positions"):
+        if isinstance(d, Record):   # the data layer's features: computed once per dataset, cached on disk
+            from dms.data import record_features
+            feats, caps, name = record_features(d, "gpvc", d.skeleton), list(d.captions), d.name
+        elif hasattr(d, "positions"):
             from dms.representation import motion_features
-            feats, caps, name = motion_features(np.asarray(d.positions, np.float32), codes="gpvc"), list(d.captions), getattr(d, "name", str(i))
+            feats, caps, name = motion_features(np.asarray(d.positions, np.float32), "gpvc", getattr(d, "skeleton", "smplx52")), list(d.captions), getattr(d, "name", str(i))
         else: (feats, caps), name = d, str(i)
         caps = [caps] if isinstance(caps, str) else list(caps)
         if not caps: raise ValueError(f"dataset[{i}] ({name}) has no captions; every training clip needs at least one")
@@ -272,8 +277,8 @@ def fit_normalizer(model: Evaluator, items) -> None:
 
 def train_evaluator(dataset, config: EvaluatorConfig | None = None, out_dir=None, steps: int = 2000, seed: int = 0,
                     text_encoder=None, batch_size: int = 32, lr: float = 2e-4, progress: bool = True, **train_kw):
-    "Train a TMR-style `Evaluator` on `dataset` (clips or (features, captions)); save to `out_dir` if given. -> (model, History)"
-    from dms.train import TrainConfig, fit
+    "Train a TMR-style `Evaluator` on `dataset` (records or (features, captions)); save to `out_dir` if given. -> `TrainResult`"
+    from dms.train import TrainConfig, TrainResult, fit
     items = clip_items(dataset)
     if text_encoder is None:
         from dms.text import load_text_encoder
@@ -286,7 +291,8 @@ def train_evaluator(dataset, config: EvaluatorConfig | None = None, out_dir=None
     history = fit(model, evaluator_loss, batch_iterator(items, text_encoder, batch_size, cfg, seed), tcfg, progress=progress)
     model.eval()
     if out_dir is not None: save_evaluator(model, out_dir, steps=steps, seed=seed, num_clips=len(items))
-    return model, history
+    metrics = dict(steps=steps, loss=history.last("loss"), num_clips=len(items), data_version=cfg.data_version)
+    return TrainResult(model, history, metrics)   # `model, history = train_evaluator(...)` still unpacks (until 0.3)
 
 def save_evaluator(model: Evaluator, out_dir, **meta) -> Path:
     "Save weights + config (+ `meta` in the manifest) to `out_dir` with `dms.checkpoint.save_model`."
@@ -302,14 +308,10 @@ def load_evaluator(path, text_encoder=None, device=None) -> Evaluator:
     return load_model(path, Evaluator, EvaluatorConfig, device=device, text_encoder=text_encoder)
 
 # %% ../nbs/08a_evaluator.ipynb #ec1fcb8a
-def pretrained_dir() -> Path:
-    "Folder of the bundled evaluator weights (`dms/pretrained/evaluator`)."
-    from dms.core import pretrained_path
-    return pretrained_path("evaluator")
-
 def default_evaluator(device=None, text_encoder=None) -> Evaluator:
     "The bundled tiny evaluator (MiniLM text backbone, trained on `bundled_clips`)."
-    d = pretrained_dir()
+    from dms.core import pretrained_path
+    d = pretrained_path("evaluator")
     if not (d / "config.json").exists():
         raise FileNotFoundError(f"the bundled evaluator is missing from {d}; train one with train_evaluator(bundled_clips(), "
                                 "out_dir=...) and pass it to evaluate()")

@@ -74,7 +74,8 @@ def _write_humanml3d(root: Path, clips, model=None):
         lines = [f"{x}#{_tokens(x)}#0.0#0.0" for x in c.captions]
         lines.append(f"{c.captions[0]}#{_tokens(c.captions[0])}#1.0#3.0")              # a timed segment, [1 s, 3 s)
         (root / "texts" / f"{i}.txt").write_text("\n".join(lines) + "\n")
-    for s, part in (("train", ids[:-1] or ids), ("val", ids[-1:]), ("test", ids[-1:])):
+    k = max(1, len(ids) // 4)                            # a quarter held out (at least one), so `dms evaluate` has test clips
+    for s, part in (("train", ids[:-k] or ids), ("val", ids[-k:]), ("test", ids[-k:])):
         (root / f"{s}.txt").write_text("\n".join(part) + "\n")
     x = np.concatenate(feats); np.save(root / "Mean.npy", x.mean(0)); np.save(root / "Std.npy", x.std(0) + 1e-6)
 

@@ -21,7 +21,8 @@ __all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'GeneratorConfig', 
            'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator', 'load_generator']
 
 # %% ../nbs/06_generator.ipynb #0c8defb7
-STREAMS = ("body", "left_hand", "right_hand")  # the k = 3 token streams, in this order
+from .skeleton import PARTS   # the token streams, in this order (k = 3; body-only HumanML3D: the first, k = 1)
+STREAMS = PARTS                   # deprecated alias of PARTS; goes in 0.3.0
 
 @dataclass(frozen=True)
 class GeneratorConfig:
@@ -47,9 +48,12 @@ class GeneratorConfig:
     tau_per_stream: float = 0.5  # P(each stream draws its own masking ratio) vs one ratio shared by the 3 streams
     spatial: bool = True         # spatial attention across the streams at each step (ablation: False = temporal only)
     text_pooled: bool = False    # cross-attend to the L2-normalised masked mean of the text tokens (ablation) instead of all of them
+    streams: tuple = ()          # names of the token streams in order; () = the first num_streams of PARTS (all 3, or ('body',))
 
     @property
     def num_streams(self) -> int: return len(self.codebook_sizes)
+    @property
+    def stream_names(self) -> tuple: return tuple(self.streams) or PARTS[:self.num_streams]
     @property
     def num_codes(self) -> int: return max(self.codebook_sizes)
     @property
@@ -62,6 +66,10 @@ class GeneratorConfig:
         if len(self.codebook_sizes) < 1 or any(int(c) < 2 for c in self.codebook_sizes):
             raise ValueError(f"codebook_sizes must be >= 2 each, got {self.codebook_sizes}")
         object.__setattr__(self, "codebook_sizes", tuple(int(c) for c in self.codebook_sizes))
+        object.__setattr__(self, "streams", tuple(self.streams))
+        if self.streams and (len(self.streams) != self.num_streams or len(set(self.streams)) != len(self.streams)
+                             or any(s not in PARTS for s in self.streams)):
+            raise ValueError(f"streams must be {self.num_streams} distinct names of {PARTS} (one per codebook), got {self.streams}")
 
     # the presets (see `generator_config`), as constructors: `GeneratorConfig.small(text_dim=1024)`
     @classmethod
@@ -79,7 +87,7 @@ class GeneratorConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "GeneratorConfig":
         known = {f.name for f in fields(cls)}
-        return cls(**{k: (tuple(v) if k == "codebook_sizes" else v) for k, v in d.items() if k in known})
+        return cls(**{k: (tuple(v) if k in ("codebook_sizes", "streams") else v) for k, v in d.items() if k in known})
 
 # %% ../nbs/06_generator.ipynb #08373edf
 GENERATOR_PRESETS = {

@@ -18,8 +18,8 @@ from .generator import (GeneratorConfig, MotionGenerator, generator_config, mlm_
 log = get_logger("generator_training")
 
 # %% auto #0
-__all__ = ['log', 'PRETRAINED_GENERATOR', 'TokenWindows', 'collate_tokens', 'generator_step', 'evaluate_generator',
-           'token_windows', 'token_batches', 'train_generator', 'plot_generator_metrics']
+__all__ = ['log', 'TokenWindows', 'collate_tokens', 'generator_step', 'evaluate_generator', 'token_windows', 'token_batches',
+           'train_generator', 'plot_generator_metrics']
 
 # %% ../nbs/06a_generator_training.ipynb #bc55f627
 class TokenWindows(torch.utils.data.Dataset):
@@ -175,9 +175,9 @@ def token_batches(dataset: TokenWindows, batch_size: int, pad_id: int, downsampl
 def train_generator(token_dataset: TokenWindows, config="tiny", out_dir=None, steps: int = 2000, seed: int = 0,
                     eval_dataset: TokenWindows | None = None, batch_size: int = 32, lr: float = 3e-4,
                     warmup: int | None = None, eval_every: int = 0, log_every: int = 10, ckpt_dir=None,
-                    device=None, progress: bool = True, **overrides) -> dict:
-    "Train a generator on `token_dataset`; returns metrics (history, final train/held-out evaluation, model)."
-    from dms.train import TrainConfig, fit
+                    device=None, progress: bool = True, **overrides) -> "TrainResult":
+    "Train a generator on `token_dataset`; -> `TrainResult` (model, history, metrics: final train/held-out evaluation)."
+    from dms.train import TrainConfig, TrainResult, fit
     if not isinstance(token_dataset, TokenWindows): raise ValueError(f"token_dataset must be a TokenWindows, got {type(token_dataset).__name__}")
     cfg = generator_config(config, **{"codebook_sizes": token_dataset.codebook_sizes, "text_dim": token_dataset.text_dim,
                                       "audio_dim": token_dataset.audio_dim, **overrides})
@@ -196,13 +196,9 @@ def train_generator(token_dataset: TokenWindows, config="tiny", out_dir=None, st
     if out_dir is not None:
         save_generator(model, out_dir)
         with atomic_write(Path(out_dir) / "metrics.json", "w") as f: json.dump(metrics, f, indent=1)
-    metrics["model"] = model.eval()
-    return metrics
+    return TrainResult(model.eval(), history, metrics)
 
 # %% ../nbs/06a_generator_training.ipynb #d630b83f
-from .core import pretrained_path
-PRETRAINED_GENERATOR = pretrained_path("generator")
-
 def plot_generator_metrics(metrics: dict, ax=None):
     "Loss curves (mlm, critic) and train vs held-out masked-token accuracy from a `metrics.json` dict."
     import matplotlib.pyplot as plt

@@ -16,8 +16,8 @@ from .representation import FeatureLayout, Normalizer, split_parts, features_to_
 from .vqvae import PRESETS, check_preset
 
 # %% auto #0
-__all__ = ['PRETRAINED', 'GlobalConfig', 'global_config', 'TemporalBlock', 'GlobalMotionPredictor', 'body_inputs', 'body_targets',
-           'root_paths', 'trajectory_metrics', 'global_step', 'train_global', 'load_global']
+__all__ = ['GlobalConfig', 'global_config', 'TemporalBlock', 'GlobalMotionPredictor', 'body_inputs', 'body_targets', 'root_paths',
+           'trajectory_metrics', 'global_step', 'train_global', 'load_global']
 
 # %% ../nbs/05a_global.ipynb #837a92de
 @dataclass(frozen=True)
@@ -178,17 +178,17 @@ def global_step(model: GlobalMotionPredictor, batch: torch.Tensor, tokenizer=Non
     return dict(loss=cfg.loss_weight * (err * w).sum() / w.sum(), xz=float(err[1:3].mean().detach()), aux=float(torch.cat([err[:1], err[3:]]).mean().detach()))
 
 # %% ../nbs/05a_global.ipynb #b4ad90db
-from .train import TrainConfig, fit
-from .vqvae import clip_features, split_names, window_batches
+from .train import TrainConfig, TrainResult, fit
+from .data import clip_features, split_names, window_batches   # the one data layer
 from .checkpoint import save_model
 import json
 
 def train_global(dataset, config="tiny", out_dir=None, steps: int = 1000, seed: int = 0, batch_size: int = 32,
                  window: int = 64, lr: float = 1e-3, warmup: int = 50, val_fraction: float = 0.15, eval_window: int = 120,
                  ckpt_dir=None, resume: bool = True, progress: bool = True, tokenizer=None, recon_prob: float = 0.5,
-                 init: GlobalMotionPredictor | None = None, **overrides) -> dict:
-    """Train a `GlobalMotionPredictor` (`config`: a preset name of `PRESETS` or a `GlobalConfig`) on `dataset`; return its
-    metrics. With a `tokenizer`, a fraction `recon_prob` of the batches feeds its reconstructions as input (targets stay
+                 init: GlobalMotionPredictor | None = None, **overrides) -> TrainResult:
+    """Train a `GlobalMotionPredictor` (`config`: a preset name of `PRESETS` or a `GlobalConfig`) on `dataset`; return a
+    `TrainResult` (model, history, metrics). With a `tokenizer`, a fraction `recon_prob` of the batches feeds its reconstructions as input (targets stay
     the true ones), because decoded tokens are what the predictor sees at inference; the metrics then also include the
     error on reconstructions (`val_tok_*`). `init`: a trained predictor to fine-tune (its config and normalizer are kept)."""
     torch.manual_seed(seed)
@@ -221,17 +221,15 @@ def train_global(dataset, config="tiny", out_dir=None, steps: int = 1000, seed: 
         out = save_model(out_dir, model, config)
         with atomic_write(out / "metrics.json", "w") as f: json.dump(metrics, f, indent=1)
         hist.to_json(out / "history.json")
-    metrics["model"], metrics["history"] = model, hist
-    return metrics
+    return TrainResult(model, hist, metrics)
 
 # %% ../nbs/05a_global.ipynb #a80b12c7
 from pathlib import Path
 from .core import pretrained_path
-PRETRAINED = pretrained_path()   # the bundled models (dms/pretrained)
 
 def load_global(folder=None, device=None) -> GlobalMotionPredictor:
     "A saved `GlobalMotionPredictor` (default: the bundled tiny one in `dms/pretrained/global`)."
     from dms.checkpoint import load_model
-    folder = Path(folder) if folder is not None else PRETRAINED / "global"
+    folder = Path(folder) if folder is not None else pretrained_path("global")
     if not (folder / "config.json").is_file(): raise FileNotFoundError(f"no global motion predictor in {folder} (expected config.json, model.safetensors)")
     return load_model(folder, GlobalMotionPredictor, GlobalConfig, device=device)

@@ -11,7 +11,7 @@ from .skeleton import get_skeleton, forward_kinematics
 from .ik import inverse_kinematics, local_quaternions, rest_offsets, natural_rest, shortest_arc
 
 # %% auto #0
-__all__ = ['THREE_FILES', 'mannequin', 'write_gltf', 'read_gltf_joints', 'gltf_html']
+__all__ = ['THREE_FILES', 'mannequin', 'gltf_offsets', 'write_gltf', 'read_gltf_joints', 'skin_mannequin', 'gltf_html']
 
 # %% ../nbs/02c_gltf.ipynb #e42262e1
 def _ellipsoid(n_lat: int = 6, n_lon: int = 10) -> tuple[np.ndarray, np.ndarray]:
@@ -60,16 +60,23 @@ def _pack(chunks: list, arrays: dict, kinds: dict):
         out.append(kw)
     return out
 
+# %% ../nbs/02c_gltf.ipynb #7ab1887d
+def gltf_offsets(positions, skeleton="smplx52", rig=None) -> np.ndarray:
+    "Rest offsets (j, 3) that `write_gltf` binds the mannequin on: measured on `positions`, in `rig`'s rest pose."
+    from dms.bvh import get_rig
+    rig = None if rig is None else get_rig(rig)
+    return rest_offsets(positions, skeleton, natural_rest(skeleton, rig.arm_angle if rig else None))
+
 # %% ../nbs/02c_gltf.ipynb #47865eb5
 def write_gltf(path, positions, skeleton="smplx52", fps: float = 30.0, rig=None, name: str = "dms") -> Path:
     "Write a `.glb`: a skinned mannequin of `skeleton` playing `positions` (t, j, 3) m, y up (`rig` names and rest pose)."
     import pygltflib as G
-    from dms.bvh import get_rig
     sk, path = get_skeleton(skeleton), Path(path)
     P = check_array(positions, "positions", ndim=3, shape=(None, sk.num_joints, 3)).astype(np.float32)
     if not (isinstance(fps, (int, float, np.number)) and fps > 0): raise ValueError(f"fps must be a positive number, got {fps!r}")
+    from dms.bvh import get_rig
     rig = None if rig is None else get_rig(rig)
-    off = rest_offsets(P, sk, natural_rest(sk, rig.arm_angle if rig else None))     # (j, 3)
+    off = gltf_offsets(P, sk, rig)                                                    # (j, 3)
     q = local_quaternions(inverse_kinematics(P, sk, off))                             # (t, j, 4) w, x, y, z
     V, F, Jv = mannequin(sk, off)
     X = forward_kinematics(sk, np.broadcast_to(np.eye(3, dtype=np.float32), (1, sk.num_joints, 3, 3)), np.zeros((1, 3)), off)[0]
@@ -132,6 +139,22 @@ def read_gltf_joints(path) -> np.ndarray:
         p = joints.index(parent[n]) if parent.get(n) in joints else -1
         G_[:, k], X[:, k] = (rot[:, k], tr[:, k]) if p < 0 else (G_[:, p] @ rot[:, k], X[:, p] + (G_[:, p] @ tr[:, k, :, None])[..., 0])
     return X
+
+# %% ../nbs/02c_gltf.ipynb #8a77a5c9
+def skin_mannequin(positions, skeleton="smplx52", offsets=None, mesh=None) -> tuple[np.ndarray, np.ndarray]:
+    "Mannequin vertices (t, v, 3) posed like `positions` (t, j, 3), as a glTF viewer skins `write_gltf`'s file; triangles (f, 3)."
+    sk = get_skeleton(skeleton)
+    P = check_array(positions, "positions", ndim=3, shape=(None, sk.num_joints, 3)).astype(np.float32)
+    off = gltf_offsets(P, sk) if offsets is None else check_array(offsets, "offsets", shape=(sk.num_joints, 3))
+    V, F, Jv = mannequin(sk, off) if mesh is None else mesh
+    L = inverse_kinematics(P, sk, off)                                                  # (t, j, 3, 3) local
+    G = L.copy()                                                                        # (t, j, 3, 3) global
+    for j, p in enumerate(sk.parents):
+        if p >= 0: G[:, j] = G[:, p] @ L[:, j]
+    X = forward_kinematics(sk, L, P[:, 0], off)                                         # (t, j, 3) posed joints
+    rest = forward_kinematics(sk, np.broadcast_to(np.eye(3, dtype=np.float32), L[:1].shape), np.zeros((1, 3)), off)[0]
+    local = (V - rest[Jv]).astype(np.float32)                                          # (v, 3) about its joint
+    return np.einsum("tvab,vb->tva", G[:, Jv], local) + X[:, Jv], F
 
 # %% ../nbs/02c_gltf.ipynb #fa85a720
 # The player: a lit floor grid, orbit controls, the clip's animation looping; window.dmsGltf holds each player so a

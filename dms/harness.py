@@ -72,11 +72,12 @@ def draw_captions(cases, rng) -> list[EvalCase]:
 
 # %% ../nbs/08c_harness.ipynb #1f443df8
 def as_motion(x, name: str = "motion") -> tuple[np.ndarray, np.ndarray]:
-    "(features (t, 317), positions (t', 52, 3)) from either representation (or a `dms.motion.Motion`)."
+    "(features (t, 317), positions (t', 52, 3)) from either representation (or a `dms.motion.Motion`); body-only (t, 22, 3) positions give (t, 137)."
     from dms.representation import motion_features, features_to_positions
     if hasattr(x, "positions"): x = x.positions
     a = check_array(x, name, min_len=2).astype(np.float32, copy=False)
     if a.ndim == 3 and a.shape[1:] == (52, 3): return motion_features(a, codes="gpvc"), a
+    if a.ndim == 3 and a.shape[1:] == (22, 3): return motion_features(a, "gpvc", "t2m22"), a   # body-only (HumanML3D) motion: (t, 137)
     if a.ndim == 2 and a.shape[1] == 317: return a, np.asarray(features_to_positions(a, codes="gpvc"), np.float32)
     raise ValueError(f"{name} must be (t, 317) gpvc features or (t, 52, 3) positions, got shape {a.shape}")
 
@@ -162,10 +163,16 @@ def summarize(runs: list[dict]) -> dict:
             for k in keys}
 
 # %% ../nbs/08c_harness.ipynb #03125a3d
-def _generate(generate_fn, cases, seed):
+def _generate(generate_fn, cases, seed, featurize=None):
+    featurize = featurize or as_motion
     out = generate_fn([c.caption for c in cases], [c.audio for c in cases], [c.seconds for c in cases], seed)
     if len(out) != len(cases): raise ValueError(f"generate_fn returned {len(out)} motions for {len(cases)} captions")
-    return [as_motion(x, f"generate_fn output {i} ({cases[i].name})") for i, x in enumerate(out)]
+    for i, x in enumerate(out):   # generated positions must be on the real motions' skeleton (52 joints, or 22 body-only)
+        p, want = getattr(x, "positions", x), cases[i].positions.shape[1:]
+        if np.ndim(p) == 3 and tuple(np.shape(p)[1:]) != tuple(want):
+            raise ValueError(f"generate_fn output {i} ({cases[i].name}) must be {'(t, 317) gpvc features or ' if want[0] == 52 else ''}"
+                             f"(t, {want[0]}, 3) positions like the real motions, got shape {np.shape(p)}")
+    return [featurize(x, f"generate_fn output {i} ({cases[i].name})") for i, x in enumerate(out)]
 
 def _text_table(evaluator, cases) -> dict:
     "{caption: embedding} for every caption of every case, embedded once."
@@ -180,7 +187,8 @@ def evaluate(generate_fn, dataset_split, evaluator, repeats: int = 20, name: str
     cases = eval_cases(dataset_split)
     if len(cases) < 3: raise ValueError(f"dataset_split has {len(cases)} clips; the metrics need at least 3")
     text_of = _text_table(evaluator, cases)
-    real = [as_motion(c.positions, f"real {c.name}") for c in cases]
+    featurize = getattr(evaluator, "as_motion", as_motion)       # an evaluator may bring its own features (dms.t2m_eval)
+    real = [featurize(c.positions, f"real {c.name}") for c in cases]
     real_emb = evaluator.embed_motion([f for f, _ in real])
     audio_info = {i: _bpm_and_beats(c, c.beat_offset) for i, c in enumerate(cases) if c.audio is not None}
     kw = dict(batch_size=batch_size, diversity_times=diversity_times, audio_info=audio_info, ba_sigma=ba_sigma, ba_smooth=ba_smooth)
@@ -192,7 +200,7 @@ def evaluate(generate_fn, dataset_split, evaluator, repeats: int = 20, name: str
         text_emb = np.stack([text_of[c.caption] for c in drawn])           # (n, d)
         # both rows draw the same Diversity pairs and batches, so a perfect copy scores exactly like the real row
         real_runs.append(motion_scores(text_emb, real_emb, real_emb, [p for _, p in real], drawn, rng=seed + r, order=order, **kw))
-        gen = _generate(generate_fn, drawn, seed + r)
+        gen = _generate(generate_fn, drawn, seed + r, featurize)
         emb = evaluator.embed_motion([f for f, _ in gen]); gen_embs.append(emb)
         gen_runs.append(motion_scores(text_emb, emb, real_emb, [p for _, p in gen], drawn, rng=seed + r, order=order, **kw))
     rows = {"real": summarize(real_runs), name: summarize(gen_runs)}

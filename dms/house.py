@@ -62,7 +62,8 @@ def house_levels(graph: dict[str, set[str]]) -> dict[str, int]:
     def row(u):
         if u in level: return level[u]
         busy.add(u)
-        level[u] = 1 + max((row(v) for v in graph.get(u, ()) if v in graph and v not in busy), default=-1)
+        level[u] = 1 + max((row(v) for v in graph.get(u, ()) if v in graph and v not in busy),
+                           default=-1)
         busy.discard(u); return level[u]
     for u in sorted(graph): row(u)
     return level
@@ -78,8 +79,8 @@ def draw_house(graph: dict[str, set[str]], ax, title: str = ""):
         for v in vs:
             if v not in pos: continue
             up = lv[v] >= lv[u]                                    # an import that does not point down: part of a cycle
-            ax.annotate("", pos[v], pos[u], arrowprops=dict(arrowstyle="-|>", lw=1.6 if up else 0.4,
-                                                            color="crimson" if up else "0.7", shrinkA=6, shrinkB=6))
+            ax.annotate("", pos[v], pos[u], arrowprops=dict(arrowstyle="-|>", lw=1.6 if up else 0.4, color="crimson" if up else "0.7", shrinkA=6, shrinkB=6))
     for m, (x, y) in pos.items():
-        ax.text(x, y, m, ha="center", va="center", fontsize=7, bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.5", lw=0.5))
+        ax.text(x, y, m, ha="center", va="center", fontsize=7,
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.5", lw=0.5))
     ax.set_xlim(-0.02, 1.02); ax.set_ylim(-0.6, max(rows) + 0.6); ax.axis("off"); ax.set_title(title, fontsize=10)

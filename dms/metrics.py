@@ -154,9 +154,10 @@ def beat_alignment_score(positions, music_beats, sigma: float = 3.0, smooth_sigm
     return float(np.mean(np.exp(-d2 / (2 * sigma ** 2))))
 
 # %% ../nbs/08_metrics.ipynb #56b9d7db
-SMPL_FEET = (7, 10, 8, 11)   # l_ankle, l_foot, r_ankle, r_foot in SMPL / SMPL-X / HumanML3D joint order
+from .skeleton import get_skeleton
+SMPL_FEET = get_skeleton("smplx52").feet   # (l_ankle, l_foot, r_ankle, r_foot): (7, 10, 8, 11) in SMPL order
 
-def foot_skating_ratio(positions, fps: float = 30.0, feet=(10, 11), height: float = 0.05, speed: float = 0.5,
+def foot_skating_ratio(positions, fps: float = 30.0, feet=SMPL_FEET[1::2], height: float = 0.05, speed: float = 0.5,
                        floor: float = 0.0) -> float:
     "Fraction of frame steps where a foot joint below `height` above `floor` slides faster than `speed` m/s."
     p = check_array(positions, "positions", ndim=3, min_len=2).astype(np.float64, copy=False)
@@ -171,7 +172,8 @@ def floor_penetration(positions, floor: float = 0.0) -> float:
     return float(np.maximum(floor - p[..., 1].min(axis=1), 0).mean())
 
 # %% ../nbs/08_metrics.ipynb #177bce40
-SMPL_ARMS = {"left": (16, 20), "right": (17, 21)}   # (shoulder, wrist) joints in SMPL / SMPL-X order
+SMPL_ARMS = {s: tuple(get_skeleton("smplx52").index(f"{s}_{j}") for j in ("shoulder", "wrist"))
+             for s in ("left", "right")}   # (shoulder, wrist) joints: left (16, 20), right (17, 21)
 
 def swings(rel, fps: float, deadband: float = 0.05) -> int:
     "Direction reversals of `rel` (t, 3) along its main axis of motion, ignoring speeds below `deadband` m/s."

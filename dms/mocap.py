@@ -67,7 +67,7 @@ def _hand_dir(bvh, j: int) -> np.ndarray:
 @functools.lru_cache(maxsize=4)
 def _hand_offsets(side: str, pose: str) -> np.ndarray:
     "Finger joint positions (15, 3) relative to the wrist, in our rest frame, for a named hand pose."
-    rot = np.tile(np.eye(3), (1, 52, 1, 1)); s = slice(22, 37) if side == "left" else slice(37, 52)
+    rot = np.tile(np.eye(3), (1, 52, 1, 1)); s = get_skeleton("smplx52").part_slice(f"{side}_hand")
     rot[:, s] = finger_rotations(side, pose)
     P = forward_kinematics("smplx52", rot, np.zeros((1, 3)), offsets=body_rest_offsets())[0]
     return P[s] - P[20 if side == "left" else 21]
@@ -90,7 +90,8 @@ def bvh_to_smplx52(bvh, mapping: dict, hand_pose: str = "relaxed") -> np.ndarray
     out = np.zeros((bvh.num_frames, 52, 3), np.float32)
     for j, name in enumerate(sk.joint_names[:22]):
         out[:, j] = sum(w * bvh.positions[:, bvh.joint_names.index(n)] for n, w in mapping[name])
-    for side, s in (("left", slice(22, 37)), ("right", slice(37, 52))):
+    for side in ("left", "right"):
+        s = sk.part_slice(f"{side}_hand")
         wrist = mapping[f"{side}_wrist"][0][0]
         out[:, s] = bvh_hands(bvh, wrist, side, hand_pose)
     return out

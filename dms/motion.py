@@ -57,8 +57,6 @@ def to_features(self: Motion, codes: str = "gpvc", **kw) -> np.ndarray:
     return motion_features(self.positions, codes, self.skeleton, **kw)
 
 # %% ../nbs/02b_motion.ipynb #8b75ccfe
-_BY_JOINTS = {52: "smplx52", 22: "t2m22", 15: "deepmimic"}
-
 @patch
 def to_npy(self: Motion, path) -> Path:
     "Write positions `(T, J, 3)` float32 to `path` (atomically)."
@@ -74,9 +72,10 @@ def from_npy(cls: Motion, path, fps: float | None = None, skeleton=None, codes: 
     try: a = np.load(path, allow_pickle=False)
     except (ValueError, OSError) as e: raise ValueError(f"{path} is not a readable .npy array: {e}") from e
     if a.ndim == 3:
-        name = skeleton or _BY_JOINTS.get(a.shape[1])
-        if name is None: raise ValueError(f"{path}: cannot tell the skeleton of {a.shape[1]} joints; pass skeleton= (one of {sorted(SKELETONS)})")
-        return cls(a, fps=fps or get_skeleton(name).fps, skeleton=name)
+        from dms.skeleton import skeleton_for_joints
+        try: sk = get_skeleton(skeleton) if skeleton else skeleton_for_joints(a.shape[1])
+        except ValueError as e: raise ValueError(f"{path}: {e}") from None
+        return cls(a, fps=fps or sk.fps, skeleton=skeleton or sk.name)
     if a.ndim == 2:
         if a.shape[1] == 263 and codes is None and skeleton in (None, "t2m22"):
             return cls(recover_from_ric(check_array(a, f"{path}"), 22), fps=fps or 20.0, skeleton="t2m22", features=a)

@@ -18,26 +18,36 @@ from .audio import AudioFeatures, LibrosaFeatures, load_audio, prepare_wave
 from .vqvae import WholeBodyTokenizer
 from .global_motion import GlobalMotionPredictor, load_global
 from .generator import MotionGenerator, load_generator
-from .sampling import sample, sample_long, sample_timeline, Span, STREAMS
+from .skeleton import PARTS, skeleton_for_joints
+from .sampling import sample, sample_long, sample_timeline, Span
 
 log = get_logger("pipeline")
 
 # %% auto #0
-__all__ = ['log', 'PRETRAINED_DIR', 'PARTS_DIRS', 'pretrained_dir', 'check_fit', 'DMS', 'chunked_features', 'in_chunks',
-           'timeline_spans', 'align_xz', 'tiny_random_pipeline']
+__all__ = ['log', 'PIPELINE_DIRS', 'pretrained_dir', 'pipeline_folder', 'check_fit', 'DMS', 'tiny_random_pipeline',
+           'chunked_features', 'in_chunks', 'timeline_spans', 'align_xz']
 
 # %% ../nbs/10_pipeline.ipynb #42b4e450
-PRETRAINED_DIR = pretrained_path()
-PARTS_DIRS = ("tokenizer", "global", "generator")
+PIPELINE_DIRS = ("tokenizer", "global", "generator")   # the trained models a pipeline folder must hold
 
-def pretrained_dir(path=None) -> Path:
-    "The folder of saved parts: `path`, or the bundled default."
-    folder = Path(path) if path is not None else PRETRAINED_DIR
-    if folder is None or not folder.is_dir():
-        raise FileNotFoundError(f"no saved pipeline at {folder}: pass a folder made by DMS.save_pretrained or 'dms train'")
-    missing = [p for p in PARTS_DIRS if not (folder / p).is_dir()]
-    if missing: raise FileNotFoundError(f"{folder} lacks the part folder(s) {', '.join(missing)}; expected {', '.join(PARTS_DIRS)} (+ pipeline.json)")
+def _keeps_root_xz(folder: Path) -> bool:
+    "Whether the saved tokenizer's body stream carries the root xz velocity itself (body-only HumanML3D mode)."
+    cfg = folder / "tokenizer" / "config.json"
+    return cfg.is_file() and bool(json.loads(cfg.read_text()).get("keep_root_xz", False))
+
+def pipeline_folder(path=None) -> Path:
+    "A saved pipeline folder, checked: `path`, or the bundled default (`dms.core.pretrained_path()`)."
+    folder = Path(path) if path is not None else pretrained_path()
+    if not folder.is_dir():
+        raise FileNotFoundError(f"no saved pipeline at {folder}: pass a folder made by "
+                                f"DMS.save_pretrained or 'dms train'")
+    need = [p for p in PIPELINE_DIRS if not (p == "global" and _keeps_root_xz(folder))]   # body-only: no global predictor
+    missing = [p for p in need if not (folder / p).is_dir()]
+    if missing: raise FileNotFoundError(f"{folder} lacks the part folder(s) {', '.join(missing)}; "
+                                        f"expected {', '.join(need)} (+ pipeline.json)")
     return folder
+
+pretrained_dir = pipeline_folder   # deprecated alias; goes in 0.3.0
 
 # %% ../nbs/10_pipeline.ipynb #5a8e351f
 def check_fit(text_encoder, audio_features, tokenizer, global_predictor, generator) -> None:
@@ -45,39 +55,44 @@ def check_fit(text_encoder, audio_features, tokenizer, global_predictor, generat
     cfg = generator.cfg
     problems = []
     if text_encoder is not None and text_encoder.dim != cfg.text_dim:
-        problems.append(f"text encoder {text_encoder.name!r} gives {text_encoder.dim}-d tokens but the generator expects text_dim={cfg.text_dim}")
+        problems.append(f"text encoder {text_encoder.name!r} gives {text_encoder.dim}-d tokens but "
+                        f"the generator expects text_dim={cfg.text_dim}")
     if audio_features is not None and audio_features.dim != cfg.audio_dim:
-        problems.append(f"audio features {audio_features.name!r} are {audio_features.dim}-d but the generator expects audio_dim={cfg.audio_dim}")
+        problems.append(f"audio features {audio_features.name!r} are {audio_features.dim}-d but "
+                        f"the generator expects audio_dim={cfg.audio_dim}")
     if tuple(tokenizer.codebook_sizes) != tuple(cfg.codebook_sizes):
-        problems.append(f"tokenizer codebooks {tuple(tokenizer.codebook_sizes)} differ from the generator's {tuple(cfg.codebook_sizes)}")
+        problems.append(f"tokenizer codebooks {tuple(tokenizer.codebook_sizes)} differ from the "
+                        f"generator's {tuple(cfg.codebook_sizes)}")
     if tokenizer.downsample != cfg.downsample:
-        problems.append(f"tokenizer makes one token per {tokenizer.downsample} frames, the generator expects {cfg.downsample}")
-    if audio_features is not None and abs(audio_features.fps - 30.0) > 1e-6:
-        problems.append(f"audio features run at {audio_features.fps} fps; motion is 30 fps")
+        problems.append(f"tokenizer makes one token per {tokenizer.downsample} frames, the "
+                        f"generator expects {cfg.downsample}")
+    if audio_features is not None and abs(audio_features.fps - tokenizer.fps) > 1e-6:
+        problems.append(f"audio features run at {audio_features.fps} fps; motion is "
+                        f"{tokenizer.fps:g} fps")
+    if tuple(tokenizer.streams) != tuple(cfg.stream_names):
+        problems.append(f"tokenizer streams {tuple(tokenizer.streams)} differ from the generator's "
+                        f"{tuple(cfg.stream_names)}")
+    if global_predictor is None and tokenizer.needs_global:
+        problems.append("the tokenizer drops the root xz velocity, so a global predictor is needed "
+                        "(got None)")
     if getattr(global_predictor, "codes", tokenizer.config.codes) != tokenizer.config.codes:
-        problems.append(f"global predictor reads {global_predictor.codes!r} features, the tokenizer makes {tokenizer.config.codes!r}")
+        problems.append(f"global predictor reads {global_predictor.codes!r} features, the "
+                        f"tokenizer makes {tokenizer.config.codes!r}")
     if problems: raise ValueError("the pipeline's parts do not fit: " + "; ".join(problems))
 
 # %% ../nbs/10_pipeline.ipynb #473ff286
-def _read_audio(audio, sample_rate=None):
-    "A path (or bytes), a `(wave, sample_rate)` tuple, or a wave array with `sample_rate` -> (mono float32 wave, sr)."
-    if audio is None: return None
-    if isinstance(audio, (str, Path, bytes, bytearray)): return load_audio(audio)
-    if isinstance(audio, tuple) and len(audio) == 2: audio, sample_rate = audio
-    if sample_rate is None: raise ValueError("audio given as an array needs sample_rate=..., or pass (wave, sample_rate) or a file path")
-    return prepare_wave(audio, sample_rate, name="audio")
-
 class DMS:
-    "Text/audio -> whole-body `Motion`: text encoder, audio features, tokenizer, global predictor and generator."
-    def __init__(self, text_encoder: TextEncoder, audio_features: AudioFeatures, tokenizer: WholeBodyTokenizer,
-                 global_predictor: GlobalMotionPredictor, generator: MotionGenerator, max_seconds: float = 600.0,
+    "Text/audio -> `Motion`: text encoder, audio features, tokenizer, global predictor and generator (body-only: no global, no audio)."
+    def __init__(self, text_encoder: TextEncoder, audio_features: AudioFeatures | None, tokenizer: WholeBodyTokenizer,
+                 global_predictor: GlobalMotionPredictor | None, generator: MotionGenerator, max_seconds: float = 600.0,
                  overlap: int = 10, info: dict | None = None):
         check_fit(text_encoder, audio_features, tokenizer, global_predictor, generator)
         self.text_encoder, self.audio_features = text_encoder, audio_features
-        self.tokenizer, self.global_predictor, self.generator = tokenizer.eval(), global_predictor.eval(), generator.eval()
+        self.tokenizer, self.generator = tokenizer.eval(), generator.eval()
+        self.global_predictor = None if global_predictor is None else global_predictor.eval()
         self.max_seconds, self.overlap, self.info = float(max_seconds), int(overlap), dict(info or {})
-        self.fps = 30.0
-        self.codes = tokenizer.config.codes
+        self.fps = tokenizer.fps                                   # 30 (smplx52), 20 (body-only t2m22)
+        self.codes, self.skeleton, self.streams = tokenizer.config.codes, tokenizer.config.skeleton, tokenizer.streams
 
     @property
     def device(self) -> torch.device: return module_device(self.generator)
@@ -85,45 +100,42 @@ class DMS:
     def frames_per_token(self) -> int: return self.generator.cfg.downsample
     def __repr__(self):
         c = self.generator.cfg
-        return (f"DMS(text={self.text_encoder.name!r}, audio={self.audio_features.name!r}, codebooks={c.codebook_sizes}, "
+        return (f"DMS(text={self.text_encoder.name!r}, audio={getattr(self.audio_features, 'name', None)!r}, codebooks={c.codebook_sizes}, "
                 f"generator {self.generator.num_params() / 1e6:.2f}M params, window {c.window} tokens)")
 
-# %% ../nbs/10_pipeline.ipynb #7c4a442d
-def _audio_from_settings(settings: dict) -> AudioFeatures:
-    "Rebuild the audio features that `pipeline.json` names (librosa, encodec, clap; see `dms.audio.get_audio_features`)."
-    from dms.audio import get_audio_features
-    settings = dict(settings or {"name": "librosa"})
-    settings.pop("dim", None)
-    return get_audio_features(**settings)
+# %% ../nbs/10_pipeline.ipynb #5c0851d1
+def tiny_random_pipeline(seed: int = 0, text_encoder: TextEncoder | None = None,
+                         window: int = 8) -> DMS:
+    "A `DMS` of untrained tiny parts (random weights) fitted to one procedural clip's statistics."
+    from dms.text import tiny_text_encoder
+    from dms.vqvae import tokenizer_config, PartNormalizer
+    from dms.global_motion import GlobalConfig
+    from dms.generator import generator_config
+    from dms.procedural import procedural_clip
+    torch.manual_seed(seed)
+    te = text_encoder or tiny_text_encoder("bert", dim=32)
+    af = LibrosaFeatures()
+    clip = procedural_clip("walk", seed=seed, seconds=3.0)
+    feats = motion_features(clip.positions, "gpvc")
+    tcfg = tokenizer_config("tiny")
+    tok = WholeBodyTokenizer.from_config(tcfg,
+                                         PartNormalizer.fit([feats], tcfg.codes, tcfg.skeleton))
+    from dms.representation import Normalizer, split_parts
+    body_norm = Normalizer.fit([split_parts(feats, "gpvc")["body"]], "gpvc", "smplx52", part="body")
+    glob = GlobalMotionPredictor(GlobalConfig.tiny()).set_normalizer(body_norm)
+    gen = MotionGenerator(generator_config("tiny", text_dim=te.dim, audio_dim=af.dim,
+                                           codebook_sizes=tok.codebook_sizes, window=window))
+    return DMS(te, af, tok, glob, gen, info={"name": "tiny-random", "seed": seed})
 
-@patch(cls_method=True)
-def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder | None = None, **kw) -> "DMS":
-    "Load a pipeline folder (default: the bundled tiny model). `text_encoder` overrides the one `pipeline.json` names."
-    folder = pretrained_dir(path)
-    meta = json.loads((folder / "pipeline.json").read_text()) if (folder / "pipeline.json").exists() else {}
-    dev = pick_device(device)
-    te = text_encoder or load_text_encoder(meta.get("text_encoder", "minilm"), device=dev)
-    af = _audio_from_settings(meta.get("audio", {"name": "librosa"}))
-    tok = WholeBodyTokenizer.load(folder / "tokenizer", device=dev)
-    glob = load_global(folder / "global", device=dev)
-    gen = load_generator(folder / "generator", device=dev)
-    opts = {k: meta[k] for k in ("max_seconds", "overlap") if k in meta}
-    return cls(te, af, tok, glob, gen, info=meta, **{**opts, **kw})
-
-@patch
-def save_pretrained(self: DMS, path) -> Path:
-    "Write every trained part and `pipeline.json` into folder `path`."
-    from dms.checkpoint import save_model
-    from dms.core import atomic_write
-    folder = Path(path); folder.mkdir(parents=True, exist_ok=True)
-    self.tokenizer.save(folder / "tokenizer")
-    save_model(folder / "global", self.global_predictor, self.global_predictor.cfg)
-    from dms.generator import save_generator
-    save_generator(self.generator, folder / "generator")
-    meta = {**self.info, "text_encoder": self.text_encoder.name, "audio": self.audio_features.settings(),
-            "max_seconds": self.max_seconds, "overlap": self.overlap}
-    with atomic_write(folder / "pipeline.json", "w") as f: json.dump(meta, f, indent=1)
-    return folder
+# %% ../nbs/10_pipeline.ipynb #e6e2cb94
+def _read_audio(audio, sample_rate=None):
+    "A path (or bytes), a `(wave, sample_rate)` tuple, or a wave array with `sample_rate` -> (mono float32 wave, sr)."
+    if audio is None: return None
+    if isinstance(audio, (str, Path, bytes, bytearray)): return load_audio(audio)
+    if isinstance(audio, tuple) and len(audio) == 2: audio, sample_rate = audio
+    if sample_rate is None: raise ValueError("audio given as an array needs sample_rate=..., or "
+                                             "pass (wave, sample_rate) or a file path")
+    return prepare_wave(audio, sample_rate, name="audio")
 
 # %% ../nbs/10_pipeline.ipynb #009be2e6
 @patch
@@ -135,12 +147,13 @@ def _encode_texts(self: DMS, texts):
 def _text_context(self: DMS, text=None, part_text=None):
     "None, a caption, or per-part captions -> (tokens (1, m, d) or (1, 3, m, d), mask) or None."
     if part_text:
-        bad = [p for p in part_text if p not in STREAMS]
-        if bad: raise ValueError(f"part_text keys must be among {STREAMS}, got {bad}")
-        texts = [part_text.get(p, text) for p in STREAMS]
+        bad = [p for p in part_text if p not in self.streams]
+        if bad: raise ValueError(f"part_text keys must be among this pipeline's streams "
+                                 f"{self.streams}, got {bad}")
+        texts = [part_text.get(p, text) for p in self.streams]
         present = [t for t in texts if t is not None]
         tok, mask = self._encode_texts(present)                                   # (p, m, d), (p, m)
-        full = tok.new_zeros(1, len(STREAMS), tok.shape[1], tok.shape[2]); fmask = mask.new_zeros(1, len(STREAMS), tok.shape[1])
+        full = tok.new_zeros(1, len(texts), tok.shape[1], tok.shape[2]); fmask = mask.new_zeros(1, len(texts), tok.shape[1])
         j = 0
         for i, t in enumerate(texts):
             if t is not None: full[0, i], fmask[0, i] = tok[j], mask[j]; j += 1
@@ -149,6 +162,7 @@ def _text_context(self: DMS, text=None, part_text=None):
     if not isinstance(text, str): raise ValueError(f"text must be a string, got {type(text).__name__}")
     return self._encode_texts([text])
 
+# %% ../nbs/10_pipeline.ipynb #a1e29817
 def chunked_features(features: AudioFeatures, wave, sample_rate: int, num_frames: int, chunk_s: float = 30.0,
                      context_s: float = 4.0):
     "`features.features_with_mask` computed over `chunk_s`-second pieces (with `context_s` of audio on each side), so memory stays flat for long audio."
@@ -165,10 +179,12 @@ def chunked_features(features: AudioFeatures, wave, sample_rate: int, num_frames
     out = np.zeros((int(num_frames), feats.shape[1]), np.float32); out[:len(feats)] = feats
     return out, np.arange(int(num_frames)) < len(feats)
 
+# %% ../nbs/10_pipeline.ipynb #34f6d2a6
 @patch
 def _audio_context(self: DMS, audio, num_frames: int, sample_rate=None, needed: int | None = None):
     "Audio -> features (1, num_frames, d) on the pipeline's device (or None); warn if it covers fewer than `needed` frames."
     if audio is None: return None
+    if self.audio_features is None: raise ValueError("this pipeline has no audio path (a body-only model trained on text alone); pass audio=None")
     wave, sr = _read_audio(audio, sample_rate)
     feats, valid = chunked_features(self.audio_features, wave, sr, num_frames)
     feats = np.where(valid[:, None], feats, np.nan).astype(np.float32)  # no audio past the track's end: the generator's learned null
@@ -177,7 +193,7 @@ def _audio_context(self: DMS, audio, num_frames: int, sample_rate=None, needed: 
     if valid.sum() < (needed or num_frames): warnings.warn(f"audio covers {valid.sum() / self.fps:.1f} s of {(needed or num_frames) / self.fps:.1f} s; the rest is generated without audio")
     return torch.as_tensor(feats, device=self.device)[None]                      # (1, t, d)
 
-# %% ../nbs/10_pipeline.ipynb #81ad2c83
+# %% ../nbs/10_pipeline.ipynb #362a2003
 def in_chunks(fn, x: torch.Tensor, chunk: int, context: int, scale: int = 1) -> torch.Tensor:
     "`fn(x)` along axis 1 in pieces of `chunk` steps, each seen with `context` steps on both sides; `fn` maps L -> scale * L."
     T = x.shape[1]
@@ -188,6 +204,7 @@ def in_chunks(fn, x: torch.Tensor, chunk: int, context: int, scale: int = 1) -> 
         out.append(fn(x[:, c0:c1])[:, (t0 - c0) * scale:(t1 - c0) * scale])
     return torch.cat(out, 1)
 
+# %% ../nbs/10_pipeline.ipynb #81ad2c83
 @torch.inference_mode()
 @patch
 def decode_features(self: DMS, tokens) -> np.ndarray:
@@ -197,55 +214,64 @@ def decode_features(self: DMS, tokens) -> np.ndarray:
     # Both networks run over 20 s pieces with context, so memory does not grow with the length of the motion.
     f = self.frames_per_token
     feats = in_chunks(self.tokenizer.decode, tokens, 150, 16, scale=f)             # (1, 4n, D), root xz = 0
-    feats = in_chunks(self.global_predictor.fill_root, feats, 150 * f, 16 * f)
+    if self.global_predictor is not None: feats = in_chunks(self.global_predictor.fill_root, feats, 150 * f, 16 * f)
     return feats[0].float().cpu().numpy()
 
 @patch
 def to_motion(self: DMS, features: np.ndarray, num_frames: int, conditions: dict) -> Motion:
     feats = features[:num_frames]
-    pos = features_to_positions(feats, self.codes)                                   # (T, 52, 3)
-    return Motion(np.asarray(pos, np.float32), fps=self.fps, features=feats, conditions=conditions)
+    pos = features_to_positions(feats, self.codes, self.skeleton)                    # (T, 52, 3); body-only (T, 22, 3)
+    return Motion(np.asarray(pos, np.float32), fps=self.fps, skeleton=self.skeleton, features=feats,
+                  conditions=conditions)
 
-# %% ../nbs/10_pipeline.ipynb #6bdb8376
+# %% ../nbs/10_pipeline.ipynb #636b20be
 @patch
 def _check_seconds(self: DMS, seconds, timeline):
     if seconds is None and timeline: seconds = max(float(s.end_s if isinstance(s, Span) else s["end"]) for s in timeline)
     if not isinstance(seconds, (int, float)) or isinstance(seconds, bool) or not math.isfinite(seconds) or seconds <= 0:
         raise ValueError(f"seconds must be a positive number, got {seconds!r}")
     if seconds > self.max_seconds:
-        raise ValueError(f"seconds={seconds:g} is longer than this pipeline's limit max_seconds={self.max_seconds:g}; raise it with DMS(..., max_seconds=...)")
-    if seconds * self.fps < self.frames_per_token: raise ValueError(f"seconds={seconds:g} is shorter than one token ({self.frames_per_token} frames at 30 fps)")
+        raise ValueError(f"seconds={seconds:g} is longer than this pipeline's limit "
+                         f"max_seconds={self.max_seconds:g}; raise it with DMS(..., max_seconds=...)")
+    if seconds * self.fps < self.frames_per_token: raise ValueError(f"seconds={seconds:g} is shorter than one token ({self.frames_per_token} frames at {self.fps:g} fps)")
     return float(seconds)
 
+# %% ../nbs/10_pipeline.ipynb #50bb2415
 def timeline_spans(timeline) -> list:
     "A timeline of `Span`s, dicts (`start`, `end`, `text`, optional `parts`) or tuples -> list of `Span`."
     out = []
     for i, s in enumerate(timeline):
         if isinstance(s, Span): out.append(s); continue
         if isinstance(s, dict):
-            try: out.append(Span(float(s["start"]), float(s["end"]), s.get("text"), tuple(s.get("parts", STREAMS))))
+            try: out.append(Span(float(s["start"]), float(s["end"]), s.get("text"),
+                                 tuple(s.get("parts", PARTS))))
             except KeyError as e: raise ValueError(f"timeline[{i}] needs 'start', 'end' and 'text', got {s!r}") from e
         elif isinstance(s, (tuple, list)): out.append(Span(*s))
-        else: raise ValueError(f"timeline[{i}] must be a Span, a dict or a tuple, got {type(s).__name__}")
+        else: raise ValueError(f"timeline[{i}] must be a Span, a dict or a tuple, got "
+                               f"{type(s).__name__}")
     return out
 
+# %% ../nbs/10_pipeline.ipynb #6bdb8376
 @patch
 def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, timeline=None, part_text=None, negative_text=None,
-          steps: int = 24, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
-          sample_rate=None, top_k=None, top_p=None, progress: bool = False, clean_feet: bool = False) -> Motion:
+          steps: int | None = None, guidance: float | None = None, temperature: float | None = None, seed: int = 0,
+          use_critic: bool | None = None, sample_rate=None, top_k=None, top_p=None, progress: bool = False,
+          clean_feet: bool = False, cfg: SampleConfig | None = None) -> Motion:
     "Generate a `Motion` from any mix of text, per-part text, audio and a timeline of spans (`clean_feet`: pin planted feet)."
-    from dms.sampling import iter_long, window_starts, TimelineText
+    from dms.sampling import iter_long, window_starts, TimelineText, sample_config
     from tqdm.auto import tqdm
     seconds = self._check_seconds(seconds, timeline)
     num_frames = int(round(seconds * self.fps)); n = math.ceil(num_frames / self.frames_per_token)
     aud = self._audio_context(audio, n * self.frames_per_token, sample_rate, needed=num_frames)
-    kw = dict(steps=steps, guidance=guidance, temperature=temperature, use_critic=use_critic, top_k=top_k, top_p=top_p)
+    sc = sample_config(cfg, steps=steps, guidance=guidance, temperature=temperature,
+                       use_critic=use_critic, top_k=top_k, top_p=top_p)
+    kw = dict(cfg=sc)
     neg = self._text_context(negative_text) if negative_text else None
     if neg is not None: kw.update(negative_text=neg[0], negative_text_mask=neg[1])
     window = self.generator.cfg.window
     if timeline:
         spans = timeline_spans(timeline)
-        cond = dict(conditions=TimelineText(spans, self._encode_texts))
+        cond = dict(conditions=TimelineText(spans, self._encode_texts, streams=self.streams))
     else:
         spans, ctx = None, self._text_context(text, part_text)
         cond = dict(text=None if ctx is None else ctx[0], text_mask=None if ctx is None else ctx[1])
@@ -253,11 +279,12 @@ def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, time
         tokens = sample(self.generator, n, audio=aud, seed=seed, batch_size=1, **cond, **kw)
     else:
         total = len(window_starts(n, window, min(self.overlap, window - 1)))
-        pieces = iter_long(self.generator, n, audio=aud, seed=seed, overlap=min(self.overlap, window - 1), batch_size=1, **cond, **kw)
+        pieces = iter_long(self.generator, n, audio=aud, seed=seed, overlap=min(self.overlap, window - 1), batch_size=1,
+                           motion_fps=self.fps, **cond, **kw)
         tokens = torch.cat([p for _, p in tqdm(pieces, total=total, desc="windows", disable=not progress)], 1)
     conditions = dict(text=text, part_text=part_text, negative_text=negative_text, audio=str(audio) if isinstance(audio, (str, Path)) else (None if audio is None else "array"),
-                      timeline=[asdict(s) for s in spans] if spans else None, seconds=seconds, steps=steps, guidance=guidance,
-                      temperature=temperature, seed=seed, use_critic=use_critic, tokens=tokens[0].cpu().numpy().tolist())
+                      timeline=[asdict(s) for s in spans] if spans else None, seconds=seconds, steps=sc.steps, guidance=sc.guidance,
+                      temperature=sc.temperature, seed=seed, use_critic=sc.use_critic, tokens=tokens[0].cpu().numpy().tolist())
     motion = self.to_motion(self.decode_features(tokens), num_frames, conditions)
     if clean_feet:
         from dms.clean_feet import clean_feet as _clean
@@ -266,10 +293,12 @@ def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, time
     return motion
 
 # %% ../nbs/10_pipeline.ipynb #f921b45e
-def align_xz(moving: np.ndarray, fixed: np.ndarray, frames: int = 8, joints=slice(0, 22)) -> np.ndarray:
-    "Rotate `moving` (T, J, 3) about y and shift it on xz to best match `fixed` over the first `frames` frames (Kabsch, body joints)."
+def align_xz(moving: np.ndarray, fixed: np.ndarray, frames: int = 8, joints=None) -> np.ndarray:
+    "Turn `moving` (T, J, 3) about y and shift it on xz to match `fixed` over the first `frames` frames (Kabsch)."
+    if joints is None: joints = skeleton_for_joints(moving.shape[1]).part_slice("body")   # the body's joints
     k = max(1, min(frames, len(moving), len(fixed)))
-    X, Y = moving[:k, joints].reshape(-1, 3)[:, [0, 2]], fixed[:k, joints].reshape(-1, 3)[:, [0, 2]]     # (k*j, 2)
+    X = moving[:k, joints].reshape(-1, 3)[:, [0, 2]]                                   # (k*j, 2)
+    Y = fixed[:k, joints].reshape(-1, 3)[:, [0, 2]]
     mx, my = X.mean(0), Y.mean(0)
     u, _, vt = np.linalg.svd((X - mx).T @ (Y - my))
     d = np.sign(np.linalg.det(u @ vt)); R = u @ np.diag([1.0, d]) @ vt                   # (2, 2), x' = x @ R
@@ -279,26 +308,28 @@ def align_xz(moving: np.ndarray, fixed: np.ndarray, frames: int = 8, joints=slic
 
 # %% ../nbs/10_pipeline.ipynb #73e74c16
 @patch
-def edit(self: DMS, motion: Motion, frames=None, text=None, parts=STREAMS, part_text=None, audio=None, sample_rate=None,
+def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_text=None, audio=None, sample_rate=None,
           steps: int = 24, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
           blend: int = 4) -> Motion:
     "Regenerate `frames=(start, end)` (default: all) of `parts` of `motion` under new conditions."
     from dms.representation import split_parts, merge_parts
     if not isinstance(motion, Motion): motion = Motion(check_array(motion, "motion", ndim=3))
-    parts = (parts,) if isinstance(parts, str) else tuple(parts)
-    bad = [p for p in parts if p not in STREAMS]
-    if bad: raise ValueError(f"parts must be among {STREAMS}, got {bad}")
+    parts = self.streams if parts is None else (parts,) if isinstance(parts, str) else tuple(parts)   # None: every stream
+    bad = [p for p in parts if p not in self.streams]
+    if bad: raise ValueError(f"parts must be among this pipeline's streams {self.streams}, got "
+                             f"{bad}")
     T = motion.num_frames
     a, b = (0, T) if frames is None else (int(frames[0]), int(frames[1]))
-    if not 0 <= a < b <= T: raise ValueError(f"frames must satisfy 0 <= start < end <= {T} (the motion's length), got {frames!r}")
-    feats = motion_features(motion.positions, self.codes)                             # (T-1, D)
+    if not 0 <= a < b <= T: raise ValueError(f"frames must satisfy 0 <= start < end <= {T} (the "
+                                             f"motion's length), got {frames!r}")
+    feats = motion_features(motion.positions, self.codes, self.skeleton)                             # (T-1, D)
     feats = np.concatenate([feats, feats[-1:]], 0)                                    # (T, D): keep the length
     f = self.frames_per_token
     n = math.ceil(T / f)
     padded = np.concatenate([feats, np.repeat(feats[-1:], n * f - T, 0)], 0)
     tokens = self.tokenizer.encode(torch.as_tensor(padded, device=self.device)[None])  # (1, n, 3)
     keep = torch.ones_like(tokens, dtype=torch.bool)
-    for p in parts: keep[0, a // f: math.ceil(b / f), STREAMS.index(p)] = False
+    for p in parts: keep[0, a // f: math.ceil(b / f), self.streams.index(p)] = False
     ctx = self._text_context(text, part_text)
     aud = self._audio_context(audio, n * f, sample_rate, needed=T)
     kw = dict(text=None if ctx is None else ctx[0], text_mask=None if ctx is None else ctx[1], audio=aud, steps=steps,
@@ -306,36 +337,55 @@ def edit(self: DMS, motion: Motion, frames=None, text=None, parts=STREAMS, part_
     if n <= self.generator.cfg.window: new_tokens = sample(self.generator, n, **kw)
     else:
         from dms.sampling import sample_long
-        new_tokens = sample_long(self.generator, n, overlap=min(self.overlap, self.generator.cfg.window - 1), **kw)
+        new_tokens = sample_long(self.generator, n, overlap=min(self.overlap, self.generator.cfg.window - 1), motion_fps=self.fps, **kw)
     new = self.decode_features(new_tokens)[:T]
-    old_p, new_p = split_parts(feats, self.codes), split_parts(new, self.codes)
+    old_p = split_parts(feats, self.codes, self.skeleton)
+    new_p = split_parts(new, self.codes, self.skeleton)
     w = np.zeros(T, np.float32); w[a:b] = 1.0                                          # splice weight per frame
     for i in range(1, blend + 1):                                                      # fade back after the span
         if b - 1 + i < T: w[b - 1 + i] = 1 - i / (blend + 1)
     for p in parts: old_p[p] = old_p[p] * (1 - w[:, None]) + new_p[p] * w[:, None]
-    spliced = merge_parts(old_p, self.codes)
+    spliced = merge_parts(old_p, self.codes, self.skeleton)
     out = self.to_motion(spliced, T, dict(motion.conditions, edit=dict(frames=(a, b), parts=parts, text=text, seed=seed)))
     out.positions = align_xz(out.positions, motion.positions, frames=max(a, 8))          # back into the original's frame
     out.positions[:a] = motion.positions[:a]                                           # the untouched prefix, exactly
     return out
 
-# %% ../nbs/10_pipeline.ipynb #5c0851d1
-def tiny_random_pipeline(seed: int = 0, text_encoder: TextEncoder | None = None, window: int = 8) -> DMS:
-    "A `DMS` of untrained tiny parts (random weights) fitted to one procedural clip's statistics."
-    from dms.text import tiny_text_encoder
-    from dms.vqvae import tokenizer_config, PartNormalizer
-    from dms.global_motion import GlobalConfig
-    from dms.generator import generator_config
-    from dms.procedural import procedural_clip
-    torch.manual_seed(seed)
-    te = text_encoder or tiny_text_encoder("bert", dim=32)
-    af = LibrosaFeatures()
-    clip = procedural_clip("walk", seed=seed, seconds=3.0)
-    feats = motion_features(clip.positions, "gpvc")
-    tcfg = tokenizer_config("tiny")
-    tok = WholeBodyTokenizer.from_config(tcfg, PartNormalizer.fit([feats], tcfg.codes, tcfg.skeleton))
-    from dms.representation import Normalizer, split_parts
-    body_norm = Normalizer.fit([split_parts(feats, "gpvc")["body"]], "gpvc", "smplx52", part="body")
-    glob = GlobalMotionPredictor(GlobalConfig.tiny()).set_normalizer(body_norm)
-    gen = MotionGenerator(generator_config("tiny", text_dim=te.dim, audio_dim=af.dim, codebook_sizes=tok.codebook_sizes, window=window))
-    return DMS(te, af, tok, glob, gen, info={"name": "tiny-random", "seed": seed})
+# %% ../nbs/10_pipeline.ipynb #7c4a442d
+def _audio_from_settings(settings: dict) -> AudioFeatures:
+    "Rebuild the audio features that `pipeline.json` names (librosa, encodec, clap; see `dms.audio.get_audio_features`)."
+    from dms.audio import get_audio_features
+    settings = dict(settings or {"name": "librosa"})
+    settings.pop("dim", None)
+    return get_audio_features(**settings)
+
+@patch(cls_method=True)
+def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder | None = None,
+                    **kw) -> "DMS":
+    "Load a pipeline folder (default: the bundled tiny model). `text_encoder` overrides the one `pipeline.json` names."
+    folder = pipeline_folder(path)
+    meta = json.loads((folder / "pipeline.json").read_text()) if (folder / "pipeline.json").exists() else {}
+    dev = pick_device(device)
+    te = text_encoder or load_text_encoder(meta.get("text_encoder", "minilm"), device=dev)
+    af = _audio_from_settings(meta.get("audio", {"name": "librosa"}))
+    tok = WholeBodyTokenizer.load(folder / "tokenizer", device=dev)
+    glob = load_global(folder / "global", device=dev) if tok.needs_global else None   # body-only: root velocity is in the tokens
+    if abs(af.fps - tok.fps) > 1e-6: af = None   # a 20 fps body-only model is text-only (the audio features run at 30 fps)
+    gen = load_generator(folder / "generator", device=dev)
+    opts = {k: meta[k] for k in ("max_seconds", "overlap") if k in meta}
+    return cls(te, af, tok, glob, gen, info=meta, **{**opts, **kw})
+
+@patch
+def save_pretrained(self: DMS, path) -> Path:
+    "Write every trained part and `pipeline.json` into folder `path`."
+    from dms.checkpoint import save_model
+    from dms.core import atomic_write
+    folder = Path(path); folder.mkdir(parents=True, exist_ok=True)
+    self.tokenizer.save(folder / "tokenizer")
+    if self.global_predictor is not None: save_model(folder / "global", self.global_predictor, self.global_predictor.cfg)
+    from dms.generator import save_generator
+    save_generator(self.generator, folder / "generator")
+    meta = {**self.info, "text_encoder": self.text_encoder.name, "audio": None if self.audio_features is None else self.audio_features.settings(),
+            "max_seconds": self.max_seconds, "overlap": self.overlap}
+    with atomic_write(folder / "pipeline.json", "w") as f: json.dump(meta, f, indent=1)
+    return folder

@@ -38,7 +38,8 @@ def history_records(history) -> list[dict]:
         n = next(iter(lens.values()), 0)
         return [{k: history[k][i] for k in history} for i in range(n)]
     if isinstance(history, (list, tuple)) and all(isinstance(r, Mapping) for r in history): return [dict(r) for r in history]
-    raise ValueError(f"history must be a list of dicts, a dict of lists or a History object, got {type(history).__name__}")
+    raise ValueError(f"history must be a list of dicts, a dict of lists or a History object, got "
+                     f"{type(history).__name__}")
 
 def _ema(y: np.ndarray, alpha: float) -> np.ndarray:
     out, m, w = np.empty_like(y), 0.0, 0.0
@@ -61,7 +62,8 @@ def plot_history(history, keys: Sequence[str] | None = None, x: str = "step", sm
     fig, ax = _new_ax(ax, figsize)
     for k in keys:
         rows = [(r.get(x, i), r[k]) for i, r in enumerate(recs) if k in r and r[k] is not None]
-        if not rows: raise ValueError(f"key {k!r} is not in the history; available: {sorted({n for r in recs for n in r})}")
+        if not rows: raise ValueError(f"key {k!r} is not in the history; available: "
+                                      f"{sorted({n for r in recs for n in r})}")
         xs, ys = np.array(rows, dtype=np.float64).T
         ax.plot(xs, _ema(ys, smooth) if smooth else ys, label=k, lw=1.4)
     if logy is None: logy = all(np.nanmin([r[k] for r in recs if k in r]) > 0 for k in keys)
@@ -88,7 +90,8 @@ def plot_codebook_usage(codes, num_codes: int, ax=None, title: str | None = None
     fig, ax = _new_ax(ax, figsize)
     ax.bar(np.arange(num_codes), np.sort(st["counts"])[::-1], width=1.0, color="#3a6ea5")
     ax.set_xlabel("code rank"); ax.set_ylabel("count"); ax.set_xlim(-0.5, num_codes - 0.5)
-    ax.set_title(f"{title + ': ' if title else ''}{st['used']}/{num_codes} codes used, perplexity {st['perplexity']:.1f}", fontsize=9)
+    ax.set_title(f"{title + ': ' if title else ''}{st['used']}/{num_codes} codes used, perplexity "
+                 f"{st['perplexity']:.1f}", fontsize=9)
     return fig
 
 # %% ../nbs/09a_plotting.ipynb #41919379
@@ -113,7 +116,8 @@ def plot_feature_layout(layout, ax=None, title: str | None = None, figsize=(7, 1
     for i, (name, s) in enumerate(sl.items()):
         a, b = s.start or 0, s.stop
         ax.barh(0, b - a, left=a, color=cmap(i % 10), edgecolor="white")
-        ax.text((a + b) / 2, 0, f"{name}\n{a}:{b}", ha="center", va="center", fontsize=7, color="white" if b - a > 8 else "black")
+        ax.text((a + b) / 2, 0, f"{name}\n{a}:{b}", ha="center", va="center", fontsize=7,
+                color="white" if b - a > 8 else "black")
     ax.set_yticks([]); ax.set_xlim(0, max(s.stop for s in sl.values())); ax.set_xlabel("feature index")
     ax.set_title(title or f"feature layout ({max(s.stop for s in sl.values())} dims)", fontsize=9)
     for sp in ("top", "right", "left"): ax.spines[sp].set_visible(False)
@@ -147,20 +151,23 @@ def plot_similarity(sim, row_labels: Sequence[str] | None = None, col_labels: Se
                     title: str | None = None, cmap: str = "magma", annotate: bool | None = None, figsize=(4, 3.4)):
     "Heat map of a (a, b) similarity matrix with a colour bar and optional labels; returns the Figure."
     s = check_array(to_numpy(sim).astype(np.float32), "sim", ndim=2)
-    for lab, n, nm in ((row_labels, s.shape[0], "row_labels"), (col_labels, s.shape[1], "col_labels")):
+    for lab, n, nm in ((row_labels, s.shape[0], "row_labels"),
+                       (col_labels, s.shape[1], "col_labels")):
         if lab is not None and len(lab) != n: raise ValueError(f"{nm} has {len(lab)} entries for {n} rows/columns of sim")
     fig, ax = _new_ax(ax, figsize)
     im = ax.imshow(s, cmap=cmap, interpolation="nearest", aspect="auto")
     fig.colorbar(im, ax=ax, shrink=0.8)
     if row_labels is not None: ax.set_yticks(range(len(row_labels)), row_labels, fontsize=7)
-    if col_labels is not None: ax.set_xticks(range(len(col_labels)), col_labels, fontsize=7, rotation=45, ha="right")
+    if col_labels is not None: ax.set_xticks(range(len(col_labels)), col_labels, fontsize=7,
+                                             rotation=45, ha="right")
     if annotate or (annotate is None and s.size <= 64):
         for (i, j), v in np.ndenumerate(s): ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=6, color="w" if v < s.mean() else "k")
     if title: ax.set_title(title, fontsize=9)
     return fig
 
 # %% ../nbs/09a_plotting.ipynb #118e65eb
-_VIEWS = {"front": ((0, 1.0), (1, 1.0)), "side": ((2, -1.0), (1, 1.0)), "top": ((0, 1.0), (2, -1.0))}
+_VIEWS = {"front": ((0, 1.0), (1, 1.0)), "side": ((2, -1.0), (1, 1.0)),
+          "top": ((0, 1.0), (2, -1.0))}
 
 def _rig(motion, skeleton):
     from dms.viewer import as_tracks
@@ -185,13 +192,15 @@ def plot_frames_strip(motion, skeleton=None, n: int = 6, frames: Sequence[int] |
         for p, j in tr.bones:
             ax.plot([u[i, p] + du, u[i, j] + du], [v[i, p], v[i, j]], color=colors[tr.parts[j]],
                     lw=2.0 if tr.parts[j] == 0 else 0.8, solid_capstyle="round")
-        ax.text(du, v.min() - 0.08 * np.ptp(v) - 1e-3, f"{f}", ha="center", va="top", fontsize=7, color="#555")
+        ax.text(du, v.min() - 0.08 * np.ptp(v) - 1e-3, f"{f}", ha="center", va="top", fontsize=7,
+                color="#555")
     ax.set_aspect("equal"); ax.set_axis_off()
     if title: ax.set_title(title, fontsize=9)
     return fig
 
 # %% ../nbs/09a_plotting.ipynb #0eb55dc3
-def plot_trajectory(motions, skeleton=None, labels: Sequence[str] | None = None, ax=None, title: str | None = None, figsize=(3.6, 3.4)):
+def plot_trajectory(motions, skeleton=None, labels: Sequence[str] | None = None, ax=None,
+                    title: str | None = None, figsize=(3.6, 3.4)):
     "Root (joint 0) paths seen from above (x right, z down) for one motion or a list; returns the Figure."
     from dms.viewer import as_tracks
     tracks = as_tracks(motions, skeleton=skeleton, names=labels)

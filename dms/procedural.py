@@ -61,12 +61,12 @@ class Pose:
 
     def set_hand(self, side: str, curl) -> "Pose":
         "Set one hand's fingers from a `HAND_POSES` name or curl angles (t,) / (t, 5)."
-        s = slice(22, 37) if side == "left" else slice(37, 52)
+        s = get_skeleton("smplx52").part_slice(f"{side}_hand")
         self.local[:, s] = finger_rotations(side, curl)
         return self
 
 # %% ../nbs/03b_procedural.ipynb #eb216481
-_FOOT_JOINTS = (7, 10, 8, 11)  # left ankle, left toe, right ankle, right toe
+_FOOT_JOINTS = get_skeleton("smplx52").feet  # left ankle, left toe, right ankle, right toe
 _CLEARANCE = 0.02              # height of the lowest foot joint above the floor when standing (m)
 
 def animate(pose: Pose, flight=None, glide=None, stance=None) -> np.ndarray:

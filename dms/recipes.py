@@ -14,7 +14,7 @@ from .core import get_logger, atomic_write
 log = get_logger("recipes")
 
 # %% auto #0
-__all__ = ['log', 'FORMATS', 'PARTS', 'PRESETS', 'CONFIGS_DIR', 'parse_data_spec', 'as_clip', 'load_dataset', 'model_keys',
+__all__ = ['log', 'FORMATS', 'PRESETS', 'CONFIGS_DIR', 'parse_data_spec', 'as_clip', 'load_dataset', 'body_only', 'model_keys',
            'train_keys', 'PartRecipe', 'Recipe', 'recipe_from_dict', 'recipe_to_dict', 'shipped_recipes', 'load_recipe',
            'part_folder', 'write_pipeline_json', 'train_part', 'train_all', 'prepare_shards', 'evaluate_pipeline',
            'assemble_pretrained', 'describe_pretrained', 'model_card']
@@ -30,7 +30,8 @@ def parse_data_spec(spec: str) -> tuple[str, str]:
         if arg and not arg.isdigit(): raise ValueError(f"--data {spec!r}: expected bundled or bundled:N with N the number of procedural clips")
         return kind, arg
     if kind not in (*FORMATS, "shards"):
-        raise ValueError(f"--data {spec!r}: unknown format {kind!r}; expected bundled, bundled:N, shards:DIR or FORMAT:DIR with FORMAT one of {', '.join(FORMATS)}")
+        raise ValueError(f"--data {spec!r}: unknown format {kind!r}; expected bundled, bundled:N, "
+                         f"shards:DIR or FORMAT:DIR with FORMAT one of {', '.join(FORMATS)}")
     if not arg: raise ValueError(f"--data {spec!r}: {kind} needs a folder, as {kind}:DIR")
     if not Path(arg).is_dir(): raise FileNotFoundError(f"--data {spec!r}: no such folder {arg!r}")
     return kind, arg
@@ -41,10 +42,11 @@ def as_clip(record, spec: str = ""):
     from dms.record import Clip
     name, sk = getattr(record, "path", "") or getattr(record, "name", "?"), getattr(record, "skeleton", "smplx52")
     if getattr(record, "positions", None) is None:
-        raise ValueError(f"--data {spec!r}: record {name!r} carries features only, no joint positions; dms parts train on positions")
+        raise ValueError(f"--data {spec!r}: record {name!r} carries features only, no joint "
+                         f"positions; dms parts train on positions")
     if sk != "smplx52" or np.asarray(record.positions).shape[1:] != (52, 3):
         raise ValueError(f"--data {spec!r}: record {name!r} is on skeleton {sk!r} with positions {np.asarray(record.positions).shape}; "
-                         "the trainers take whole-body smplx52 clips (body-only t2m22 training is not wired in yet)")
+                         "the trainers take whole-body smplx52 clips or body-only t2m22 records (HumanML3D)")
     if hasattr(record, "to_clip"): clip = record.to_clip()
     elif isinstance(record, Clip): clip = record
     else: clip = Clip(str(record.name), record.positions, list(record.captions), float(record.fps), audio=getattr(record, "audio", None),
@@ -69,21 +71,27 @@ def _shard_clips(root) -> list:
     return [Clip(ds.name(i), np.asarray(ds.clip(i, ["positions"])["positions"]), ds.captions(i) or ["a person moves"], 30.0)
             for i in range(len(ds))]
 
-def load_dataset(spec: str = "bundled", split: str = "train", seed: int = 0, body_model=None, skip_bad: bool = False) -> list:
-    "The `split` ('train' or 'test') of the dataset `spec` names, as `Clip`s on smplx52 at 30 fps."
+def load_dataset(spec: str = "bundled", split: str = "train", seed: int = 0, body_model=None,
+                 skip_bad: bool = False) -> list:
+    "The `split` ('train' or 'test') of the dataset `spec` names, as `Clip`s on smplx52 at 30 fps (HumanML3D: t2m22 records at 20 fps)."
     if split not in ("train", "test", "all"): raise ValueError(f"split must be 'train', 'test' or 'all', got {split!r}")
     kind, arg = parse_data_spec(spec)
-    if kind == "bundled": return _bundled_clips(seed=seed, split=split, **({"n_procedural": int(arg)} if arg else {}))
+    if kind == "bundled": return _bundled_clips(seed=seed, split=split,
+                                                **({"n_procedural": int(arg)} if arg else {}))
     if kind == "shards": return _shard_clips(Path(arg) / split if (Path(arg) / split / "index.json").is_file() else arg)
     from dms import loaders
     kw = dict(split=split, body_model=body_model, skip_bad=skip_bad)   # seeded splits keep the loaders' own seed
     records = loaders.load_records(kind, arg, **kw)                   # the loaders' one entry point
     if getattr(records, "skipped", None): log.warning("--data %s: skipped %d bad file(s)", spec, len(records.skipped))
     if not records: raise ValueError(f"--data {spec!r}: no clips in split {split!r}")
-    return [as_clip(r, spec) for r in records]
+    return [r if body_only([r]) else as_clip(r, spec) for r in records]   # body-only records keep their own features and fps
+
+def body_only(clips) -> bool:
+    "Whether `clips` are body-only `t2m22` records (HumanML3D): one body stream, HumanML3D's features, no global predictor."
+    return bool(clips) and all(getattr(c, "skeleton", "smplx52") == "t2m22" for c in clips)
 
 # %% ../nbs/10b_recipes.ipynb #6cacf480
-PARTS = ("tokenizer", "global", "generator", "evaluator")   # in training order: the generator needs the tokenizer
+from .parts import TRAINABLE   # in training order: the generator needs the tokenizer
 PRESETS = ("tiny", "small", "paper", "large")                # one vocabulary for every part
 
 def _model_class(part: str):
@@ -92,10 +100,11 @@ def _model_class(part: str):
     elif part == "global": from dms.global_motion import GlobalConfig as c
     elif part == "generator": from dms.generator import GeneratorConfig as c
     elif part == "evaluator": from dms.evaluator import EvaluatorConfig as c
-    else: raise ValueError(f"unknown part {part!r}; expected one of {', '.join(PARTS)}")
+    else: raise ValueError(f"unknown part {part!r}; expected one of {', '.join(TRAINABLE)}")
     return c
 
-_DERIVED = {"input_dim", "codebook_sizes", "text_dim", "audio_dim", "data_version", "text_encoder"}  # set from data and parts
+_DERIVED = {"input_dim", "codebook_sizes", "streams", "text_dim", "audio_dim", "data_version",
+            "text_encoder"}  # set from data and parts
 
 def model_keys(part: str) -> tuple:
     "Fields of `part`'s model config a recipe may set."
@@ -103,11 +112,11 @@ def model_keys(part: str) -> tuple:
 
 # %% ../nbs/10b_recipes.ipynb #b9631eec
 def _trainer(part: str):
-    if part == "tokenizer": from dms.vqvae import train_tokenizer as fn
+    if part == "tokenizer": from dms.tokenizer_training import train_tokenizer as fn
     elif part == "global": from dms.global_motion import train_global as fn
     elif part == "generator": from dms.generator_training import train_generator as fn
     elif part == "evaluator": from dms.evaluator import train_evaluator as fn
-    else: raise ValueError(f"unknown part {part!r}; expected one of {', '.join(PARTS)}")
+    else: raise ValueError(f"unknown part {part!r}; expected one of {', '.join(TRAINABLE)}")
     return fn
 
 _PLUMBING = {"dataset", "token_dataset", "eval_dataset", "config", "out_dir", "ckpt_dir", "resume", "progress", "device",
@@ -142,7 +151,7 @@ class Recipe:
     source: str = ""                           # the file or preset it was read from
 
     def part(self, name: str) -> PartRecipe:
-        if name not in PARTS: raise ValueError(f"unknown part {name!r}; expected one of {', '.join(PARTS)}")
+        if name not in TRAINABLE: raise ValueError(f"unknown part {name!r}; expected one of {', '.join(TRAINABLE)}")
         return self.parts.get(name, PartRecipe())
 
 # %% ../nbs/10b_recipes.ipynb #10f29642
@@ -154,10 +163,11 @@ def _check_keys(given, allowed, where: str):
 
 def recipe_from_dict(d: dict, source: str = "") -> Recipe:
     "Validate a recipe read from TOML/JSON (every unknown key is an error naming the allowed ones) -> `Recipe`."
-    if not isinstance(d, dict): raise ValueError(f"{source or 'recipe'}: expected a table of settings, got {type(d).__name__}")
-    _check_keys(d, (*_TOP, *PARTS), source or "recipe")
+    if not isinstance(d, dict): raise ValueError(f"{source or 'recipe'}: expected a table of "
+                                                 f"settings, got {type(d).__name__}")
+    _check_keys(d, (*_TOP, *TRAINABLE), source or "recipe")
     parts = {}
-    for p in PARTS:
+    for p in TRAINABLE:
         sec = d.get(p, {})
         if not isinstance(sec, dict): raise ValueError(f"{source}: [{p}] must be a table with {', '.join(_PART_KEYS)}")
         _check_keys(sec, _PART_KEYS, f"{source} [{p}]")
@@ -165,7 +175,8 @@ def recipe_from_dict(d: dict, source: str = "") -> Recipe:
         if preset not in PRESETS: raise ValueError(f"{source} [{p}] preset {preset!r}: expected one of {', '.join(PRESETS)}")
         _check_keys(sec.get("model", {}), model_keys(p), f"{source} [{p}.model]")
         _check_keys(sec.get("train", {}), train_keys(p), f"{source} [{p}.train]")
-        parts[p] = PartRecipe(preset, dict(sec.get("model", {})), dict(sec.get("train", {})), sec.get("data"))
+        parts[p] = PartRecipe(preset, dict(sec.get("model", {})), dict(sec.get("train", {})),
+                              sec.get("data"))
     return Recipe(d.get("name", Path(source).stem or "custom"), d.get("data", "bundled"),
                   d.get("text_encoder", "all-MiniLM-L6-v2"), parts, source)
 
@@ -193,7 +204,7 @@ def _read_file(path: Path) -> dict:
 
 def _raw_recipe(config: str) -> tuple[dict, str]:
     if config in shipped_recipes(): return _read_file(CONFIGS_DIR / f"{config}.toml"), f"{config}.toml"
-    if config in PRESETS: return {"name": f"dms-{config}", **{p: {"preset": config} for p in PARTS}}, config
+    if config in PRESETS: return {"name": f"dms-{config}", **{p: {"preset": config} for p in TRAINABLE}}, config
     if Path(config).suffix in (".toml", ".json") or Path(config).exists(): return _read_file(Path(config)), str(config)
     raise ValueError(f"--config {config!r}: expected a shipped recipe ({', '.join(shipped_recipes())}), "
                      f"a preset ({', '.join(PRESETS)}) or a .toml/.json file")
@@ -209,7 +220,7 @@ def _set_one(d: dict, item: str, parts) -> None:
     if not eq or not key.strip(): raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. lr=3e-4 or tokenizer.train.window=120")
     path, value = key.strip().split("."), _value(text.strip())
     if len(path) == 1 and path[0] in _TOP: d[path[0]] = value; return
-    targets = [path.pop(0)] if path[0] in PARTS else list(parts)
+    targets = [path.pop(0)] if path[0] in TRAINABLE else list(parts)
     hits = 0
     for p in targets:
         sec = d.setdefault(p, {})
@@ -217,14 +228,16 @@ def _set_one(d: dict, item: str, parts) -> None:
         where = [s for s in ("model", "train") if path[-1] in (model_keys(p) if s == "model" else train_keys(p))]
         if len(path) == 2 and path[0] in ("model", "train"): where = [path[0]] if path[0] in where else []
         elif len(path) != 1: where = []
-        if len(where) == 2: raise ValueError(f"--set {item!r}: {path[-1]!r} is both a model and a train key of {p}; write {p}.model.{path[-1]} or {p}.train.{path[-1]}")
+        if len(where) == 2: raise ValueError(f"--set {item!r}: {path[-1]!r} is both a model and a "
+                                             f"train key of {p}; write {p}.model.{path[-1]} or {p}.train.{path[-1]}")
         if where: sec.setdefault(where[0], {})[path[-1]] = value; hits += 1
         elif len(targets) == 1:
             raise ValueError(f"--set {item!r}: unknown key {'.'.join(path)!r} for {p}; model keys: {', '.join(model_keys(p))}; "
                              f"train keys: {', '.join(train_keys(p))}; or preset, data")
-    if not hits: raise ValueError(f"--set {item!r}: no part among {', '.join(targets)} has the key {'.'.join(path)!r}")
+    if not hits: raise ValueError(f"--set {item!r}: no part among {', '.join(targets)} has the key "
+                                  f"{'.'.join(path)!r}")
 
-def load_recipe(config: str = "bundled", sets=(), parts=PARTS) -> Recipe:
+def load_recipe(config: str = "bundled", sets=(), parts=TRAINABLE) -> Recipe:
     "The recipe `config` names (shipped name, preset or file) with the `--set KEY=VALUE` overrides `sets` applied to `parts`."
     d, source = _raw_recipe(str(config))
     d = copy.deepcopy(d)
@@ -234,7 +247,8 @@ def load_recipe(config: str = "bundled", sets=(), parts=PARTS) -> Recipe:
 # %% ../nbs/10b_recipes.ipynb #9fa8b6a5
 def part_folder(out, part: str) -> tuple[Path, Path]:
     "(pipeline root, part folder) of `--out ROOT` or `--out ROOT/<part>`; the root is created if missing."
-    if out is None: raise ValueError("out is required: the pipeline folder to train into (the part goes to OUT/<part>)")
+    if out is None: raise ValueError("out is required: the pipeline folder to train into (the part "
+                                     "goes to OUT/<part>)")
     out = Path(out)
     root, final = (out.parent, out) if out.name == part else (out, out / part)
     root.mkdir(parents=True, exist_ok=True)
@@ -254,12 +268,17 @@ def _scalars(d: dict) -> dict:
     return {k: v for k, v in d.items() if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
 
 def _fit_tokenizer(clips, pr, tr, tmp, ckpt, resume, progress, **_):
-    from dms.vqvae import train_tokenizer
-    return train_tokenizer(clips, pr.preset, out_dir=tmp, ckpt_dir=ckpt, resume=resume, progress=progress, **tr, **pr.model)
+    from dms.tokenizer_training import train_tokenizer
+    from dms.vqvae import tokenizer_config, BODY_ONLY
+    # body-only (HumanML3D): one stream on its own 263-d features, root velocity kept in the tokens (as T2M-GPT, MoMask)
+    config = tokenizer_config(pr.preset, **BODY_ONLY, **pr.model) if body_only(clips) else pr.preset
+    model = {} if body_only(clips) else pr.model
+    return train_tokenizer(clips, config, out_dir=tmp, ckpt_dir=ckpt, resume=resume,
+                           progress=progress, **tr, **model)
 
 def _fit_global(clips, pr, tr, tmp, ckpt, resume, progress, tokenizer_dir=None, **_):
     from dms.global_motion import train_global
-    from dms.vqvae import load_tokenizer
+    from dms.tokenizer_training import load_tokenizer
     # part of the time on the tokenizer's reconstructions, since that is what the predictor sees at inference
     tok = load_tokenizer(tokenizer_dir)                          # None: the bundled tokenizer
     return train_global(clips, pr.preset, out_dir=tmp, ckpt_dir=ckpt, resume=resume, progress=progress, tokenizer=tok,
@@ -269,15 +288,20 @@ def _fit_global(clips, pr, tr, tmp, ckpt, resume, progress, tokenizer_dir=None, 
 def _fit_generator(clips, pr, tr, tmp, ckpt, resume, progress, recipe, tokenizer_dir, **_):
     from dms.generator import generator_config
     from dms.generator_training import train_generator, token_windows
-    from dms.vqvae import load_tokenizer
+    from dms.tokenizer_training import load_tokenizer
     if not resume: shutil.rmtree(ckpt, ignore_errors=True)   # train_generator always resumes from ckpt_dir
     tok = load_tokenizer(tokenizer_dir)                          # None: the bundled tokenizer
     window = generator_config(pr.preset, **pr.model).window      # tokens per training window (model and data agree)
     tr = dict(tr); stride, val = tr.pop("stride", max(1, window // 3)), tr.pop("val_fraction", 0.12)
-    windows = token_windows(clips, tok, _text_encoder(recipe.text_encoder), window=window, stride=stride)
+    if body_only(clips):   # the records' own 263-d features at 20 fps, no audio
+        from dms.data import MotionDataset
+        clips = MotionDataset(clips, tok.config.codes, audio_features=None,
+                              skeleton=tok.config.skeleton)
+    windows = token_windows(clips, tok, _text_encoder(recipe.text_encoder), window=window,
+                            stride=stride)
     train, held = windows.split(val, seed=tr.get("seed", 0))
     res = train_generator(train, pr.preset, out_dir=tmp, ckpt_dir=ckpt, eval_dataset=held if len(held) else None,
-                          progress=progress, **tr, **pr.model)
+                          progress=progress, streams=tok.streams, **tr, **pr.model)
     return {**{f"train_{k}": v for k, v in (res.get("train") or {}).items()},
             **{f"heldout_{k}": v for k, v in (res.get("heldout") or {}).items()}, "steps": res.get("steps")}
 
@@ -285,23 +309,28 @@ def _fit_evaluator(clips, pr, tr, tmp, ckpt, resume, progress, recipe, **_):
     from dms.evaluator import train_evaluator, evaluator_config
     model, hist = train_evaluator(clips, evaluator_config(pr.preset, **pr.model), out_dir=tmp, progress=progress,
                                   text_encoder=_text_encoder(recipe.text_encoder), **tr)
-    metrics = dict(steps=hist[-1].get("step", 0) if hist else 0, loss=hist.last("loss"), data_version=model.cfg.data_version)
+    metrics = dict(steps=hist[-1].get("step", 0) if hist else 0, loss=hist.last("loss"),
+                   data_version=model.cfg.data_version)
     with atomic_write(tmp / "metrics.json", "w") as f: json.dump(metrics, f, indent=1)
     hist.to_json(tmp / "history.json")
     return metrics
 
-_FIT = dict(tokenizer=_fit_tokenizer, generator=_fit_generator, evaluator=_fit_evaluator, **{"global": _fit_global})
+_FIT = dict(tokenizer=_fit_tokenizer, generator=_fit_generator, evaluator=_fit_evaluator,
+            **{"global": _fit_global})
 
 # %% ../nbs/10b_recipes.ipynb #515b7232
-def write_pipeline_json(root, recipe: Recipe | None = None, part: str | None = None, stamp: dict | None = None, **meta) -> Path:
+def write_pipeline_json(root, recipe: Recipe | None = None, part: str | None = None,
+                        stamp: dict | None = None, **meta) -> Path:
     "Write (or update) `ROOT/pipeline.json`, the description `DMS.from_pretrained` reads, as each part lands."
     import dms
     from dms.audio import LibrosaFeatures
     root = Path(root); path = root / "pipeline.json"
     info = json.loads(path.read_text()) if path.is_file() else {}
-    info.update(dms_version=dms.__version__, audio=info.get("audio") or LibrosaFeatures().settings())
+    info.update(dms_version=dms.__version__,
+                audio=info.get("audio") or LibrosaFeatures().settings())
     info.setdefault("max_seconds", 600.0); info.setdefault("overlap", 10)
-    if recipe is not None: info.update(name=recipe.name, text_encoder=recipe.text_encoder, recipe=recipe.source)
+    if recipe is not None: info.update(name=recipe.name, text_encoder=recipe.text_encoder,
+                                       recipe=recipe.source)
     info.setdefault("name", "dms pipeline"); info.setdefault("text_encoder", "all-MiniLM-L6-v2")
     if part is not None: info.setdefault("parts", {})[part] = stamp or {}
     info.update(meta)
@@ -313,27 +342,39 @@ def train_part(part: str, data: str | None = None, config: str = "bundled", out=
                seed: int | None = None, sets=(), tokenizer_dir=None, resume: bool = True, progress: bool = True,
                body_model=None, skip_bad: bool = False) -> dict:
     "Train `part` with recipe `config` (+ `--set` overrides `sets`) on `data` into `out` (ROOT or ROOT/<part>); -> scalar metrics."
-    if part not in PARTS: raise ValueError(f"unknown part {part!r}; expected one of {', '.join(PARTS)}")
+    if part not in TRAINABLE: raise ValueError(f"unknown part {part!r}; expected one of "
+                                               f"{', '.join(TRAINABLE)}")
     recipe = load_recipe(config, sets, parts=(part,))
     pr, root_final = recipe.part(part), part_folder(out, part)
     root, final = root_final
     data = data or pr.data or recipe.data
-    tr = {**pr.train, **({"steps": int(steps)} if steps is not None else {}), **({"seed": int(seed)} if seed is not None else {})}
-    stamp = dict(part=part, preset=pr.preset, model=pr.model, train=tr, data=data, text_encoder=recipe.text_encoder)
+    tr = {**pr.train, **({"steps": int(steps)} if steps is not None else {}),
+          **({"seed": int(seed)} if seed is not None else {})}
+    stamp = dict(part=part, preset=pr.preset, model=pr.model, train=tr, data=data,
+                 text_encoder=recipe.text_encoder)
     if part in ("generator", "global"):
         tokenizer_dir = tokenizer_dir or ((root / "tokenizer") if (root / "tokenizer").is_dir() else None)
         tok = Path(tokenizer_dir) if tokenizer_dir else None          # recorded relative to ROOT when it is ROOT/tokenizer
         stamp["tokenizer"] = "bundled" if tok is None else (tok.name if tok.resolve().parent == root.resolve() else str(tok))
     done = final / "recipe.json"
     if resume and done.is_file() and json.loads(done.read_text()) == json.loads(json.dumps(stamp)):
-        log.warning("%s: already trained with this recipe, data and seed; skipping (pass --no-resume to train again)", final)
-        return {"skipped": True, **_scalars(json.loads((final / "metrics.json").read_text()) if (final / "metrics.json").is_file() else {})}
+        log.warning("%s: already trained with this recipe, data and seed; skipping (pass "
+                    "--no-resume to train again)", final)
+        return {"skipped": True,
+                **_scalars(json.loads((final / "metrics.json").read_text()) if (final / "metrics.json").is_file() else {})}
     clips = load_dataset(data, "train", tr.get("seed", 0), body_model=body_model, skip_bad=skip_bad)
+    if part == "global" and body_only(clips):   # HumanML3D's root features are in the body tokens: nothing to predict
+        log.warning("--data %s is body-only (t2m22): its tokens carry the root velocity, so no "
+                    "global predictor is trained", data)
+        write_pipeline_json(root, recipe, part, {**stamp,
+                                                 "skipped": "body-only: root velocity is in the tokens"})
+        return {"part": part, "skipped": True, "data": data}
     ckpt, tmp = root / ".checkpoints" / part, root / f".{part}.tmp-{os.getpid()}"
     if not resume: shutil.rmtree(ckpt, ignore_errors=True)
     shutil.rmtree(tmp, ignore_errors=True)
     try:
-        metrics = _FIT[part](clips, pr, tr, tmp, ckpt, resume, progress, recipe=recipe, tokenizer_dir=tokenizer_dir)
+        metrics = _FIT[part](clips, pr, tr, tmp, ckpt, resume, progress, recipe=recipe,
+                             tokenizer_dir=tokenizer_dir)
         with atomic_write(tmp / "recipe.json", "w") as f: json.dump(stamp, f, indent=1)
         _land(tmp, final)
     finally: shutil.rmtree(tmp, ignore_errors=True)
@@ -344,7 +385,7 @@ def train_part(part: str, data: str | None = None, config: str = "bundled", out=
 
 # %% ../nbs/10b_recipes.ipynb #deb34219
 def train_all(data: str | None = None, config: str = "bundled", out=None, steps: int | None = None, seed: int | None = None,
-              sets=(), resume: bool = True, progress: bool = True, parts=PARTS, **data_kw) -> dict:
+              sets=(), resume: bool = True, progress: bool = True, parts=TRAINABLE, **data_kw) -> dict:
     "Train every part in order into `out` (a pipeline folder for `DMS.from_pretrained`); `data_kw` go to `load_dataset`."
     load_recipe(config, sets, parts=parts)   # fail on a bad recipe or --set before any training starts
     if out is None: raise ValueError("out is required: the pipeline folder to train into")
@@ -360,7 +401,8 @@ def prepare_shards(data: str, out, seed: int = 0, overwrite: bool = False, progr
     for split in ("train", "test"):
         clips = load_dataset(data, split, seed, body_model=body_model, skip_bad=skip_bad)
         if not clips: continue
-        write_clips(out / split, clips, {"positions": lambda c: c.positions}, overwrite=overwrite, progress=progress)
+        write_clips(out / split, clips, {"positions": lambda c: c.positions}, overwrite=overwrite,
+                    progress=progress)
         counts[split] = len(clips)
     return counts
 
@@ -371,19 +413,29 @@ def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20,
     "Generate for every test caption `repeats` times; the harness's table as Markdown (also written to `out`)."
     from dms.evaluator import load_evaluator
     from dms.harness import evaluate_pipe
-    from dms.pipeline import DMS, pretrained_dir
+    from dms.pipeline import DMS, pipeline_folder
     pipe = DMS.from_pretrained(checkpoint, device=device)
-    folder = Path(evaluator_dir) if evaluator_dir else pretrained_dir(checkpoint) / "evaluator"
-    if not folder.is_dir(): raise FileNotFoundError(f"no evaluator at {folder}: train one with 'dms train evaluator --out {folder}'")
-    evaluator = load_evaluator(folder, text_encoder=pipe.text_encoder, device=device)
+    t2m = str(evaluator_dir or "").startswith("t2m:")               # Guo et al.'s HumanML3D evaluator (dms.t2m_eval)
+    if t2m:
+        from dms.t2m_eval import load_t2m_evaluator
+        evaluator = load_t2m_evaluator(str(evaluator_dir)[4:], device=device)
+    else:
+        folder = Path(evaluator_dir) if evaluator_dir else pipeline_folder(checkpoint) / "evaluator"
+        if not folder.is_dir(): raise FileNotFoundError(f"no evaluator at {folder}: train one with 'dms train evaluator --out {folder}'")
+        evaluator = load_evaluator(folder, text_encoder=pipe.text_encoder, device=device)
     test = load_dataset(data, "test", 0, body_model=body_model, skip_bad=skip_bad)
     test = test[:max_texts] if max_texts else test
-    if len(test) < 3: raise ValueError(f"only {len(test)} test clips in {data!r}; the metrics need at least 3")
+    if t2m and evaluator.read_pos_tags(test) == 0:                    # its text encoder reads the captions' POS tags
+        raise ValueError(f"--evaluator {evaluator_dir} needs HumanML3D captions with their "
+                         f"word/POS tokens; got --data {data!r}")
+    if len(test) < 3: raise ValueError(f"only {len(test)} test clips in {data!r}; the metrics need "
+                                       f"at least 3")
     train = load_dataset(data, "train", 0, body_model=body_model, skip_bad=skip_bad)   # checked disjoint from test
     # the T2M-GPT/MoMask protocol: each clip generated at its own length, one caption drawn per clip and repeat
     table = evaluate_pipe(pipe, test, evaluator, repeats=repeats, steps=steps, seed=seed, name="dms", train_clips=train,
                           progress=progress, **({"clean_feet": True} if clean_feet else {}))
-    table.notes.update(steps=steps, data=data, checkpoint=str(pretrained_dir(checkpoint)))
+    table.notes.update(steps=steps, data=data, checkpoint=str(pipeline_folder(checkpoint)),
+                       evaluator=str(evaluator_dir or pipeline_folder(checkpoint) / "evaluator"))
     if out is not None:
         out = Path(out)
         with atomic_write(out, "w") as f:
@@ -393,24 +445,26 @@ def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20,
 # %% ../nbs/10b_recipes.ipynb #24e34b73
 def assemble_pretrained(folder, text_encoder: str = "all-MiniLM-L6-v2", audio=None, **meta) -> Path:
     "Write `pipeline.json` into a folder holding trained `tokenizer/`, `global/` and `generator/` parts."
-    from dms.pipeline import pretrained_dir
-    folder = pretrained_dir(folder)
+    from dms.pipeline import pipeline_folder
+    folder = pipeline_folder(folder)
     extra = {"audio": audio.settings()} if audio is not None else {}
     write_pipeline_json(folder, text_encoder=text_encoder, **{"name": "dms-tiny", **extra, **meta})
     return folder
 
 def describe_pretrained(path=None) -> str:
     "A short, human-readable summary of a saved pipeline folder."
-    from dms.pipeline import pretrained_dir
-    folder = pretrained_dir(path)
+    from dms.pipeline import pipeline_folder
+    folder = pipeline_folder(path)
     lines = [f"pipeline folder: {folder}"]
     if (folder / "pipeline.json").exists():
         m = json.loads((folder / "pipeline.json").read_text())
-        lines.append(f"  text encoder: {m.get('text_encoder')}, audio: {m.get('audio', {}).get('name')}, recipe: {m.get('recipe', '?')}")
-    for p in PARTS:
+        lines.append(f"  text encoder: {m.get('text_encoder')}, audio: "
+                     f"{m.get('audio', {}).get('name')}, recipe: {m.get('recipe', '?')}")
+    for p in TRAINABLE:
         if (folder / p / "config.json").exists():
             files = sorted(f for f in (folder / p).iterdir() if f.is_file())
-            lines.append(f"  {p}: {sum(f.stat().st_size for f in files) / 1e6:.2f} MB ({', '.join(f.name for f in files)})")
+            lines.append(f"  {p}: {sum(f.stat().st_size for f in files) / 1e6:.2f} MB "
+                         f"({', '.join(f.name for f in files)})")
     return "\n".join(lines)
 
 # %% ../nbs/10b_recipes.ipynb #44678761
@@ -423,8 +477,8 @@ def _fmt(v):
 
 def model_card(folder=None) -> str:
     "A Markdown model card for a saved pipeline, built from its parts' `metrics.json` and `recipe.json` files."
-    from dms.pipeline import pretrained_dir
-    folder = pretrained_dir(folder)
+    from dms.pipeline import pipeline_folder
+    folder = pipeline_folder(folder)
     meta = json.loads((folder / "pipeline.json").read_text()) if (folder / "pipeline.json").exists() else {}
     lines = [f"# {meta.get('name', 'dms pipeline')}", "",
              f"Text encoder: `{meta.get('text_encoder')}` (frozen). Audio features: `{meta.get('audio', {}).get('name')}` "
@@ -434,14 +488,16 @@ def model_card(folder=None) -> str:
                                      f"{Path(meta['recipe']).stem} --out DIR`.", ""]
     lines += ["Metrics named `val_*` and `heldout_*` below come from each trainer's own validation clips or windows, "
               "drawn from its training split; numbers on the held-out split are in the evaluation section at the end.", ""]
-    if meta.get("commands"): lines += ["How it was made (from the repository root):", "", "```bash", *meta["commands"], "```", ""]
-    for part in PARTS:
+    if meta.get("commands"): lines += ["How it was made (from the repository root):", "", "```bash",
+                                       *meta["commands"], "```", ""]
+    for part in TRAINABLE:
         if not (folder / part).is_dir(): continue
         m = _metrics(folder, part)
         size = sum(f.stat().st_size for f in (folder / part).iterdir() if f.is_file()) / 1e6
         lines.append(f"## {part} ({size:.2f} MB)")
         stamp = meta.get("parts", {}).get(part)
-        if stamp: lines += ["", f"preset `{stamp.get('preset')}`, data `{stamp.get('data')}`, train {stamp.get('train')}"]
+        if stamp: lines += ["",
+                            f"preset `{stamp.get('preset')}`, data `{stamp.get('data')}`, train {stamp.get('train')}"]
         scalars = {k: v for k, v in m.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         if scalars: lines += ["", "| metric | value |", "|---|---|"] + [f"| {k} | {_fmt(v)} |" for k, v in scalars.items()]
         lines.append("")

@@ -107,7 +107,7 @@ def humanml3d_features(joints, feet_thre: float = 0.002) -> np.ndarray:
     P = P - P[0, 0] * np.array([1, 0, 1])                                                # frame-0 root at x = z = 0
     across = (P[0, 2] - P[0, 1]) + (P[0, 17] - P[0, 16])                                 # r_hip - l_hip + r_sh - l_sh
     P = qrot(_heading(across[None], 0), P)                                               # face +z, now float32
-    contacts = _foot_contacts(P, (7, 10, 8, 11), feet_thre)                              # (T-1, 4)
+    contacts = _foot_contacts(P, sk.feet, feet_thre)                              # (T-1, 4)
     # IK with HumanML3D's unpacking of face_joint_indx: across = (j1 - j2) + (j17 - j16)
     r_rot = _heading((P[:, 1] - P[:, 2]) + (P[:, 17] - P[:, 16]), 20)                    # (T, 4)
     r_rot[0] = [1, 0, 0, 0]

@@ -5,18 +5,20 @@ critic that decides what to re-mask, per-part prompts that change over time, and
 
 # %% ../nbs/07_sampling.ipynb #21fd9d2a
 from __future__ import annotations
-import math
-from dataclasses import dataclass
+import copy, math, weakref
+from dataclasses import dataclass, fields, replace
 from contextlib import contextmanager, nullcontext
 import torch
 import torch.nn.functional as F
 from einops import rearrange, repeat
 from .core import get_logger, module_device
-from .generator import STREAMS, MotionGenerator, Context, gumbel_sample, unpack_text
+from .skeleton import PARTS
+from .generator import MotionGenerator, Context, gumbel_sample, unpack_text
 
 # %% auto #0
-__all__ = ['cfg_logits', 'filter_logits', 'sample', 'window_starts', 'slice_audio', 'sample_window', 'iter_long', 'sample_long',
-           'Span', 'TimelineText', 'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
+__all__ = ['cfg_logits', 'filter_logits', 'SampleConfig', 'sample_config', 'bf16_copy', 'sample', 'window_starts', 'slice_audio',
+           'sample_window', 'iter_long', 'sample_long', 'Span', 'TimelineText', 'sample_timeline',
+           'frames_to_token_mask', 'inpaint', 'edit_parts']
 
 # %% ../nbs/07_sampling.ipynb #8c00f1f4
 def cfg_logits(cond, uncond, scale: float):
@@ -43,9 +45,13 @@ def _eval_mode(model):
     finally: model.train(was)
 
 def _gumbel(shape, gen):
-    "Standard Gumbel noise of `shape` from generator `gen` (CPU)."
-    u = torch.rand(shape, generator=gen)
-    return -torch.log((-torch.log(u.clamp(1e-10, 1.0))).clamp(min=1e-10))
+    "Standard Gumbel noise of `shape` from generator `gen` (CPU), computed in place (one buffer, no temporaries)."
+    return torch.rand(shape, generator=gen).clamp_(1e-10, 1.0).log_().neg_().clamp_(min=1e-10).log_().neg_()
+
+def _sample_codes(logits, temperature: float, gen):
+    "`gumbel_sample`'s codes for `logits (..., c)` (same noise, same tokens), with the noise made in place."
+    if temperature <= 0: return logits.argmax(-1)
+    return (logits.float() / temperature).add_(_gumbel(logits.shape, gen).to(logits.device)).argmax(-1)
 
 def _batch_size(batch_size, *xs):
     for x in xs:
@@ -73,61 +79,115 @@ def _check_codes(known, known_mask, sizes):
         raise ValueError(f"known[{b}, {t}, {k}] = {int(known[b, t, k])} is kept but is not a code of stream {k} "
                          f"(expected 0..{sizes[k] - 1})")
 
+# %% ../nbs/07_sampling.ipynb #9edcbc70
+@dataclass(frozen=True)
+class SampleConfig:
+    "Every decoding setting of `sample` in one frozen value; `cfg.replace(steps=12)` gives a changed copy."
+    steps: int = 24              # decoding steps: 2 * steps - 1 network passes with the critic, steps without
+    guidance: float = 6.0        # classifier-free guidance scale s (0: the conditional model alone)
+    temperature: float = 0.4     # sampling temperature at the first step
+    anneal: bool = True          # temperature falls linearly towards 0 over the steps
+    use_critic: bool = True      # re-mask by the token critic (one more pass per step) or by confidence
+    remask_noise: float = 1.0    # Gumbel noise on the re-masking scores, decaying over the steps
+    top_k: int | None = None     # keep only the k most likely codes (None: all)
+    top_p: float | None = None   # keep only the nucleus of probability p (None: all)
+    bf16: bool = False           # run a bfloat16 copy of the network (fast on AVX-512 BF16 / AMX; tokens differ)
+    autocast: bool = False       # CPU autocast to bfloat16 instead (slower than bf16: it re-casts weights per op)
+
+    def __post_init__(self):
+        if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
+            raise ValueError(f"steps must be >= 1 (an integer), got {self.steps!r}")
+        for name in ("guidance", "temperature", "remask_noise"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        if self.temperature < 0: raise ValueError(f"temperature must be >= 0, got {self.temperature}")
+        if self.top_k is not None and int(self.top_k) < 1: raise ValueError(f"top_k must be >= 1 or None, got {self.top_k}")
+        if self.top_p is not None and not 0 < self.top_p <= 1: raise ValueError(f"top_p must be in (0, 1] or None, got {self.top_p}")
+        object.__setattr__(self, "steps", int(self.steps))
+
+    def replace(self, **settings) -> "SampleConfig":
+        "A copy with `settings` changed; an unknown name is a ValueError listing the known ones."
+        known = [f.name for f in fields(self)]
+        bad = [k for k in settings if k not in known]
+        if bad: raise ValueError(f"unknown decoding setting(s) {bad}; SampleConfig has {known}")
+        return replace(self, **settings)
+
+    @property
+    def network_passes(self) -> int:
+        "Sequential network evaluations of one window: `2 * steps - 1` with the critic, `steps` without."
+        return 2 * self.steps - 1 if self.use_critic else self.steps
+
+def sample_config(cfg: SampleConfig | None = None, **settings) -> SampleConfig:
+    "`cfg` (default `SampleConfig()`) with those `settings` that are not None (for keywords that default to None)."
+    return (cfg or SampleConfig()).replace(**{k: v for k, v in settings.items() if v is not None})
+
 # %% ../nbs/07_sampling.ipynb #6568afa6
+_BF16 = weakref.WeakKeyDictionary()   # model -> (weight versions, its bfloat16 copy)
+
+def bf16_copy(model: MotionGenerator) -> MotionGenerator:
+    "A bfloat16 copy of `model` for inference, made once and made again after the model's weights change."
+    try: key = tuple((t.data_ptr(), t._version) for t in (*model.parameters(), *model.buffers()))
+    except RuntimeError: key = tuple(t.data_ptr() for t in model.parameters())   # inference tensors have no version
+    hit = _BF16.get(model)
+    if hit is None or hit[0] != key:
+        hit = (key, copy.deepcopy(model).to(torch.bfloat16).eval()); _BF16[model] = hit
+    return hit[1]
+
 @torch.inference_mode()
-def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, audio=None, steps: int = 24,
-           guidance: float = 6.0, temperature: float = 0.4, use_critic: bool = True, seed: int = 0, known=None,
-           known_mask=None, negative_text=None, negative_text_mask=None, top_k: int | None = None,
-           top_p: float | None = None, anneal: bool = True, remask_noise: float = 1.0, batch_size: int | None = None,
-           autocast: bool = False, stats: dict | None = None):
-    "Critic-guided (or confidence) masked decoding with CFG; returns tokens `(b, num_tokens, k)` (long)."
+def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, audio=None, cfg: SampleConfig | None = None,
+           *, seed: int = 0, known=None, known_mask=None, negative_text=None, negative_text_mask=None,
+           batch_size: int | None = None, stats: dict | None = None, **settings):
+    "Critic-guided (or confidence) masked decoding with CFG under `cfg` (+ `settings`); tokens `(b, num_tokens, k)`."
+    sc = (cfg or SampleConfig()).replace(**settings) if settings else (cfg or SampleConfig())
     if int(num_tokens) < 1: raise ValueError(f"num_tokens must be >= 1, got {num_tokens}")
-    if int(steps) < 1: raise ValueError(f"steps must be >= 1, got {steps}")
-    cfg, dev, n, K = model.cfg, module_device(model), int(num_tokens), model.cfg.num_streams
+    steps, dev, n, K = sc.steps, module_device(model), int(num_tokens), model.cfg.num_streams
+    mask_id = model.cfg.mask_id
     text, text_mask = unpack_text(text, text_mask)
     negative_text, negative_text_mask = unpack_text(negative_text, negative_text_mask)
     b = _batch_size(batch_size, text, audio, known)
     known, known_mask = _known(known, known_mask, b, n, K, dev)
-    if known is not None: _check_codes(known, known_mask, cfg.codebook_sizes)
+    if known is not None: _check_codes(known, known_mask, model.cfg.codebook_sizes)
     gen = torch.Generator().manual_seed(int(seed))
-    amp = torch.autocast(dev.type, dtype=torch.bfloat16) if autocast else nullcontext()
-    with _eval_mode(model), amp:
-        ctx_c = model.condition(n, b, text, text_mask, audio)
-        use_cfg = guidance != 0 and (text is not None or audio is not None or negative_text is not None)
+    net = bf16_copy(model) if sc.bf16 else model
+    amp = torch.autocast(dev.type, dtype=torch.bfloat16) if sc.autocast else nullcontext()
+    with _eval_mode(net), amp:
+        ctx_c = net.condition(n, b, text, text_mask, audio)
+        use_cfg = sc.guidance != 0 and (text is not None or audio is not None or negative_text is not None)
         if use_cfg:  # unconditional branch: null text (or the negative prompt) and null audio, batched with ctx_c
-            ctx = Context.cat([ctx_c, model.condition(n, b, negative_text, negative_text_mask, None)])
-        x = torch.full((b, n, K), cfg.mask_id, dtype=torch.long, device=dev)                  # (b, n, k)
+            ctx = Context.cat([ctx_c, net.condition(n, b, negative_text, negative_text_mask, None)])
+        x = torch.full((b, n, K), mask_id, dtype=torch.long, device=dev)                     # (b, n, k)
         if known is not None: x = torch.where(known_mask, known, x)
         free = ~known_mask                                                                    # positions to generate
         n_free = free.sum(1)                                                                  # (b, k)
         evals = 0
-        for s in range(int(steps)):
+        for s in range(steps):
             r = (s + 1) / steps
             n_next = torch.floor(n_free * math.cos(math.pi / 2 * r)).long() if s < steps - 1 else torch.zeros_like(n_free)
             # 1. predict every masked token (cond + uncond in one forward)
             if use_cfg:
-                lg, _ = model.run(torch.cat([x, x]), ctx); evals += 1
-                lg = cfg_logits(*lg.float().chunk(2), guidance)
+                lg, _ = net.run(torch.cat([x, x]), ctx); evals += 1
+                lg = cfg_logits(*lg.float().chunk(2), sc.guidance)
             else:
-                lg, _ = model.run(x, ctx_c); evals += 1; lg = lg.float()
-            lg = filter_logits(lg, top_k, top_p)                                              # (b, n, k, c)
+                lg, _ = net.run(x, ctx_c); evals += 1; lg = lg.float()
+            lg = filter_logits(lg, sc.top_k, sc.top_p)                                        # (b, n, k, c)
             # 2. sample the masked positions
-            temp = temperature * (1 - s / steps) if anneal else temperature
-            is_mask = x == cfg.mask_id
-            x_hat = torch.where(is_mask, gumbel_sample(lg, temp, gen), x)
+            temp = sc.temperature * (1 - s / steps) if sc.anneal else sc.temperature
+            is_mask = x == mask_id
+            x_hat = torch.where(is_mask, _sample_codes(lg, temp, gen), x)
             if int(n_next.sum()) == 0 or s == steps - 1: x = x_hat; break
             # 3. score: critic on the filled grid, or confidence of the new samples
-            if use_critic:
-                _, score = model.run(x_hat, ctx_c); evals += 1; score = score.float()          # (b, n, k)
+            if sc.use_critic:
+                _, score = net.run(x_hat, ctx_c); evals += 1; score = score.float()           # (b, n, k)
             else:
                 logp = lg.log_softmax(-1).gather(-1, x_hat[..., None])[..., 0]
                 score = torch.where(is_mask, logp, torch.full_like(logp, float("inf")))
-            if remask_noise > 0:
-                score = score + remask_noise * (1 - r) * _gumbel(score.shape, gen).to(dev)
+            if sc.remask_noise > 0:
+                score = score + sc.remask_noise * (1 - r) * _gumbel(score.shape, gen).to(dev)
             score = score.masked_fill(~free, float("inf"))                                   # known tokens stay
             # 4. re-mask the n_next lowest scores of each stream
             rank = score.argsort(1).argsort(1)                                                # (b, n, k)
-            x = torch.where(rank < n_next[:, None, :], cfg.mask_id, x_hat)
+            x = torch.where(rank < n_next[:, None, :], mask_id, x_hat)
     if stats is not None: stats["evals"] = stats.get("evals", 0) + evals
     return x
 
@@ -201,19 +261,19 @@ class Span:
     start_s: float               # start time in seconds
     end_s: float                 # end time in seconds (> start_s)
     text: str | None = None      # prompt for this span (None: no text)
-    parts: tuple = STREAMS       # streams the prompt applies to: any of 'body', 'left_hand', 'right_hand'
+    parts: tuple = PARTS         # streams the prompt applies to: any of 'body', 'left_hand', 'right_hand'
 
     def __post_init__(self):
         if not self.end_s > self.start_s >= 0: raise ValueError(f"Span needs 0 <= start_s < end_s, got {self.start_s}, {self.end_s}")
         parts = (self.parts,) if isinstance(self.parts, str) else tuple(self.parts)
-        bad = [p for p in parts if p not in STREAMS]
-        if bad: raise ValueError(f"Span parts must be among {STREAMS}, got {bad}")
+        bad = [p for p in parts if p not in PARTS]
+        if bad: raise ValueError(f"Span parts must be among {PARTS}, got {bad}")
         object.__setattr__(self, "parts", parts)
 
 # %% ../nbs/07_sampling.ipynb #60adaaf8
 class TimelineText:
     "Callable `(start_s, end_s) -> (text (1, k, m, d), mask (1, k, m))` choosing each stream's prompt from `spans`."
-    def __init__(self, spans, encode, streams=STREAMS):
+    def __init__(self, spans, encode, streams=PARTS):
         self.spans, self.encode, self.streams, self._cache = [s if isinstance(s, Span) else Span(*s) for s in spans], encode, streams, {}
 
     def _enc(self, text):
@@ -272,8 +332,8 @@ def inpaint(model: MotionGenerator, tokens, keep, **kw) -> torch.Tensor:
 def edit_parts(model: MotionGenerator, tokens, parts=("left_hand", "right_hand"), **kw) -> torch.Tensor:
     "Regenerate only the streams named in `parts` (e.g. new hands for a given body); the others stay unchanged."
     parts = (parts,) if isinstance(parts, str) else tuple(parts)
-    bad = [p for p in parts if p not in STREAMS]
-    if bad: raise ValueError(f"parts must be among {STREAMS}, got {bad}")
+    bad = [p for p in parts if p not in PARTS]
+    if bad: raise ValueError(f"parts must be among {PARTS}, got {bad}")
     keep = torch.ones_like(torch.as_tensor(tokens), dtype=torch.bool)
-    for p in parts: keep[..., STREAMS.index(p)] = False
+    for p in parts: keep[..., PARTS.index(p)] = False
     return sample(model, tokens.shape[1], known=tokens, known_mask=keep, **kw)

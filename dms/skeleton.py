@@ -9,9 +9,12 @@ import numpy as np
 from .core import check_array
 
 # %% auto #0
-__all__ = ['SKELETONS', 'SMPL_BODY_NAMES', 'SMPL_BODY_PARENTS', 'T2M_RAW_OFFSETS', 'T2M_BONE_LENGTHS', 'T2M_CHAINS',
+__all__ = ['PARTS', 'SKELETONS', 'SMPL_BODY_NAMES', 'SMPL_BODY_PARENTS', 'T2M_RAW_OFFSETS', 'T2M_BONE_LENGTHS', 'T2M_CHAINS',
            'T2M_TARGET_OFFSETS', 'FINGERS', 'DEEPMIMIC_TO_DMS', 'Skeleton', 'register_skeleton', 'get_skeleton',
-           'forward_kinematics', 'plot_skeleton']
+           'skeleton_for_joints', 'forward_kinematics', 'plot_skeleton']
+
+# %% ../nbs/01_skeleton.ipynb #69b4ed3c
+PARTS = ("body", "left_hand", "right_hand")   # the part split (paper Sec. 3.1): one token stream each, in this order
 
 # %% ../nbs/01_skeleton.ipynb #b32c3630
 @dataclass(frozen=True)
@@ -25,7 +28,7 @@ class Skeleton:
     feet: tuple[int, int, int, int]            # (l_ankle, l_foot, r_ankle, r_foot): foot-contact joints
     face_joints: tuple[int, int, int, int]     # (r_hip, l_hip, r_shoulder, l_shoulder): facing direction
     fps: float = 30.0                          # nominal frame rate of data on this skeleton
-    parts: dict = field(default_factory=dict, hash=False)  # part name -> joint indices ('body', 'left_hand', 'right_hand')
+    parts: dict = field(default_factory=dict, hash=False)  # part name (one of PARTS) -> joint indices
     mirror: tuple[int, ...] = ()               # joint permutation for a left/right swap (mirror[j] = partner of j)
 
     def __post_init__(self):
@@ -35,13 +38,19 @@ class Skeleton:
                              f"offsets ({len(self.offsets)}) must have the same length")
         for j, p in enumerate(self.parents):
             if (j == 0) != (p == -1) or p >= j:
-                raise ValueError(f"Skeleton {self.name!r}: parents[{j}] = {p}; expected -1 for joint 0 only and p < j")
+                raise ValueError(f"Skeleton {self.name!r}: parents[{j}] = {p}; expected -1 for "
+                                 f"joint 0 only and p < j")
         if self.mirror and sorted(self.mirror) != list(range(n)):
-            raise ValueError(f"Skeleton {self.name!r}: mirror must be a permutation of range({n}), got {self.mirror}")
+            raise ValueError(f"Skeleton {self.name!r}: mirror must be a permutation of range({n}), "
+                             f"got {self.mirror}")
+        if set(self.parts) - set(PARTS):
+            raise ValueError(f"Skeleton {self.name!r}: parts must be among {PARTS}, got "
+                             f"{tuple(self.parts)}")
         for k, idx in list(self.parts.items()) + [("feet", self.feet), ("face_joints", self.face_joints)] + \
                       [(f"chains[{i}]", c) for i, c in enumerate(self.chains)]:
             if any(not 0 <= i < n for i in idx):
-                raise ValueError(f"Skeleton {self.name!r}: {k} has joint indices outside 0..{n-1}: {tuple(idx)}")
+                raise ValueError(f"Skeleton {self.name!r}: {k} has joint indices outside 0..{n-1}: "
+                                 f"{tuple(idx)}")
 
     @property
     def num_joints(self) -> int: return len(self.joint_names)
@@ -53,7 +62,17 @@ class Skeleton:
     def index(self, name: str) -> int:
         "Index of the joint called `name`."
         try: return self.joint_names.index(name)
-        except ValueError: raise ValueError(f"Skeleton {self.name!r} has no joint {name!r}; joints: {self.joint_names}") from None
+        except ValueError: raise ValueError(f"Skeleton {self.name!r} has no joint {name!r}; "
+                                            f"joints: {self.joint_names}") from None
+
+    def part_slice(self, part: str) -> slice:
+        "The joints of `part` (one of `PARTS`) as a slice; a part is a contiguous index range (empty: `slice(0, 0)`)."
+        if part not in PARTS: raise ValueError(f"part must be one of {PARTS}, got {part!r}")
+        idx = tuple(self.parts.get(part, ()))
+        if idx and idx != tuple(range(idx[0], idx[-1] + 1)):
+            raise ValueError(f"Skeleton {self.name!r}: part {part!r} is not a contiguous joint "
+                             f"range: {idx}")
+        return slice(idx[0], idx[-1] + 1) if idx else slice(0, 0)
 
     def bones(self) -> list[tuple[int, int]]:
         "(parent, child) pairs, for drawing."
@@ -66,7 +85,8 @@ def register_skeleton(sk: Skeleton, overwrite: bool = False) -> Skeleton:
     "Add `sk` to `SKELETONS` under `sk.name`."
     if not isinstance(sk, Skeleton): raise ValueError(f"register_skeleton expects a Skeleton, got {type(sk).__name__}")
     if sk.name in SKELETONS and not overwrite and SKELETONS[sk.name] != sk:
-        raise ValueError(f"a different skeleton named {sk.name!r} is already registered (pass overwrite=True)")
+        raise ValueError(f"a different skeleton named {sk.name!r} is already registered (pass "
+                         f"overwrite=True)")
     SKELETONS[sk.name] = sk
     return sk
 
@@ -90,7 +110,8 @@ T2M_RAW_OFFSETS = np.array([[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1,
 T2M_BONE_LENGTHS = np.array([0.0, 0.10307393, 0.10988342, 0.13156824, 0.39362326, 0.39018813, 0.14319022,
     0.43243310, 0.42564353, 0.05736474, 0.14338185, 0.14941902, 0.21936005, 0.13748674, 0.14338286, 0.10303922,
     0.13161404, 0.12298444, 0.25683990, 0.26309171, 0.26601195, 0.26987645], dtype=np.float32)
-T2M_CHAINS = ((0, 2, 5, 8, 11), (0, 1, 4, 7, 10), (0, 3, 6, 9, 12, 15), (9, 14, 17, 19, 21), (9, 13, 16, 18, 20))
+T2M_CHAINS = ((0, 2, 5, 8, 11), (0, 1, 4, 7, 10), (0, 3, 6, 9, 12, 15), (9, 14, 17, 19, 21),
+              (9, 13, 16, 18, 20))
 T2M_TARGET_OFFSETS = T2M_RAW_OFFSETS * T2M_BONE_LENGTHS[:, None]   # (22, 3)
 _BODY_MIRROR = (0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20)
 
@@ -148,6 +169,15 @@ register_skeleton(Skeleton(
     parts={"body": tuple(range(15)), "left_hand": (), "right_hand": ()},
     mirror=(0, 1, 2, 8, 9, 10, 11, 12, 3, 4, 5, 6, 7, 14, 13)))
 
+# %% ../nbs/01_skeleton.ipynb #9b5497fb
+def skeleton_for_joints(num_joints: int) -> Skeleton:
+    "The first registered skeleton with `num_joints` joints (registration order: t2m22, smplx52, deepmimic, ...)."
+    for s in SKELETONS.values():
+        if s.num_joints == int(num_joints): return s
+    counts = {s.name: s.num_joints for s in SKELETONS.values()}
+    raise ValueError(f"no registered skeleton has {num_joints} joints (registered: {counts}); pass "
+                     f"skeleton=")
+
 # %% ../nbs/01_skeleton.ipynb #e0a2d3af
 def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
     "(..., 4) w,x,y,z quaternions (normalized here) -> (..., 3, 3) rotation matrices."
@@ -169,7 +199,8 @@ def forward_kinematics(skeleton, local_rot, root_pos, offsets=None) -> np.ndarra
                          f"for skeleton {sk.name!r}, got {np.shape(local_rot)}")
     root = check_array(root_pos, "root_pos").astype(np.float32)
     if root.shape != rot.shape[:-3] + (3,):
-        raise ValueError(f"root_pos must have shape {rot.shape[:-3] + (3,)} (frames x 3), got {root.shape}")
+        raise ValueError(f"root_pos must have shape {rot.shape[:-3] + (3,)} (frames x 3), got "
+                         f"{root.shape}")
     off = sk.offsets_array() if offsets is None else check_array(offsets, "offsets").astype(np.float32)
     if off.shape[-2:] != (sk.num_joints, 3):
         raise ValueError(f"offsets must have shape (..., {sk.num_joints}, 3), got {off.shape}")
@@ -193,7 +224,8 @@ def plot_skeleton(skeleton, positions=None, ax=None, color="tab:blue", hand_colo
     if ax is None: ax = plt.figure(figsize=(3, 3)).add_subplot(projection="3d")
     hands = set(sk.parts.get("left_hand", ())) | set(sk.parts.get("right_hand", ()))
     for p, j in sk.bones():   # plot z (forward) as depth, y up
-        ax.plot(P[[p, j], 0], P[[p, j], 2], P[[p, j], 1], color=hand_color if j in hands else color, lw=1.5)
+        ax.plot(P[[p, j], 0], P[[p, j], 2], P[[p, j], 1], color=hand_color if j in hands else color,
+                lw=1.5)
     ax.set_xlabel("x"); ax.set_ylabel("z"); ax.set_zlabel("y"); ax.set_title(sk.name, fontsize=9)
     lo, hi = P.min(0), P.max(0); mid, r = (lo + hi) / 2, (hi - lo).max() / 2
     ax.set_xlim(mid[0] - r, mid[0] + r); ax.set_ylim(mid[2] - r, mid[2] + r); ax.set_zlim(mid[1] - r, mid[1] + r)

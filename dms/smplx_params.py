@@ -44,9 +44,12 @@ def smplx_params(positions, fps: float = 30.0, body_model=None, betas=None, gend
     poses = np.zeros((len(P), len(SMPLX_JOINT_NAMES), 3))
     poses[:, list(SMPLX_TO_SMPLX52)] = Rotation.from_matrix(L.reshape(-1, 3, 3)).as_rotvec().reshape(len(P), 52, 3)
     trans = P[:, 0] @ M.T - pelvis                                                       # pelvis = J0 + trans
-    return dict(poses=poses.reshape(len(P), -1).astype(np.float32), trans=trans.astype(np.float32),
-                betas=b.astype(np.float32), gender=np.array(gender), mocap_frame_rate=np.array(float(fps)),
-                mocap_framerate=np.array(float(fps)), surface_model_type=np.array("smplx"), num_betas=np.array(len(b)))
+    poses = poses.reshape(len(P), -1).astype(np.float32)                                  # (t, 165)
+    split = dict(root_orient=poses[:, :3], pose_body=poses[:, 3:66], pose_jaw=poses[:, 66:69],   # AMASS SMPL-X's
+                 pose_eye=poses[:, 69:75], pose_hand=poses[:, 75:])                     # views of `poses`
+    return dict(poses=poses, trans=trans.astype(np.float32), betas=b.astype(np.float32), gender=np.array(gender),
+                mocap_frame_rate=np.array(float(fps)), mocap_framerate=np.array(float(fps)),   # both spellings are read
+                surface_model_type=np.array("smplx"), num_betas=np.array(len(b)), **split)
 
 # %% ../nbs/03h_smplx_params.ipynb #4fcd12f7
 def write_smplx(path, positions, fps: float = 30.0, body_model=None, **kw) -> Path:

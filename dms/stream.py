@@ -5,7 +5,8 @@ the next second of motion, conditioned on what came before, with a fixed look-ah
 
 # %% ../nbs/10c_stream.ipynb #bcf62b71
 from __future__ import annotations
-import math
+import json, math, os, time
+from contextlib import contextmanager
 import numpy as np
 import torch
 from fastcore.basics import patch
@@ -19,17 +20,22 @@ from .audio import prepare_wave
 from .pipeline import DMS, timeline_spans
 
 # %% auto #0
-__all__ = ['stream_spans', 'TokenStream', 'RootStitch', 'FeatureStream']
+__all__ = ['STAGES', 'stream_spans', 'TokenStream', 'RootStitch', 'FeatureStream', 'StageClock', 'feed', 'latency_summary',
+           'bench_stream']
 
 # %% ../nbs/10c_stream.ipynb #67201732
+def _window_end(k: int, per: float) -> int:
+    "Last token (exclusive) of stream window k >= 1: floor(k * per), so it needs no audio past k steps."
+    return math.floor(k * per + 1e-9)
+
 def stream_spans(num_tokens: int, window: int, step_s: float = 1.0, tokens_per_s: float = 7.5) -> list[tuple[int, int]]:
-    "Windows `(start, end)` of a stream: the k-th ends at token ceil(k * step_s * tokens_per_s) and spans <= `window`."
+    "Windows `(start, end)` of a stream: the k-th ends at token floor(k * step_s * tokens_per_s) and spans <= `window`."
     per = step_s * tokens_per_s
     if not 1 <= per <= window:
         raise ValueError(f"step_s * tokens_per_s = {per:g} tokens must be between 1 and window = {window}")
     spans, k = [], 1
     while not spans or spans[-1][1] < num_tokens:
-        end = min(int(num_tokens), math.ceil(k * per - 1e-9)); k += 1
+        end = min(int(num_tokens), _window_end(k, per)); k += 1
         if not spans or end > spans[-1][1]: spans.append((max(0, end - window), end))
     return spans
 
@@ -70,8 +76,8 @@ def push(self: TokenStream, feats) -> list:
     f = f[None].to(module_device(self.model))
     self.feats = f if self.feats is None else torch.cat([self.feats, f], 1)
     out = []
-    while True:   # the next window ends at ceil((k + 1) * per) tokens and needs its frames plus the look-ahead
-        end = math.ceil((self.k + 1) * self.per - 1e-9)
+    while True:   # the next window ends at floor((k + 1) * per) tokens and needs its frames plus the look-ahead
+        end = _window_end(self.k + 1, self.per)
         if end * self.ds + self.ahead > self.frames: return out
         out.append(self._window(end))
 
@@ -79,7 +85,7 @@ def push(self: TokenStream, feats) -> list:
 def finish(self: TokenStream, num_tokens: int) -> list:
     "The remaining windows up to `num_tokens` (the audio has ended; frames past it count as silence)."
     out = []
-    while self.done < num_tokens: out.append(self._window(min(int(num_tokens), math.ceil((self.k + 1) * self.per - 1e-9))))
+    while self.done < num_tokens: out.append(self._window(min(int(num_tokens), _window_end(self.k + 1, self.per))))
     return out
 
 # %% ../nbs/10c_stream.ipynb #87631c93
@@ -100,11 +106,13 @@ class RootStitch:
 
 # %% ../nbs/10c_stream.ipynb #19e1fa65
 class FeatureStream:
-    "Mono wave chunks -> the 30 fps audio features of the frames they complete, each seen with `context_s` of audio before it."
-    def __init__(self, features, sample_rate: int, context_s: float = 2.0):
+    "Mono wave chunks -> 30 fps audio features of the frames `lookahead_s` behind the newest sample, with `context_s` before them."
+    def __init__(self, features, sample_rate: int, context_s: float = 1.5, lookahead_s: float = 0.0):
         prepare_wave(np.zeros(1, np.float32), sample_rate, name="audio")                # validates sample_rate
+        if context_s < 0 or lookahead_s < 0:
+            raise ValueError(f"context_s and lookahead_s must be >= 0 seconds, got {context_s}, {lookahead_s}")
         self.features, self.sr, self.fps = features, int(sample_rate), features.fps
-        self.ctx = int(round(context_s * self.fps))
+        self.ctx, self.ahead = int(round(context_s * self.fps)), int(round(lookahead_s * self.sr))   # frames, samples
         self.wave, self.s0, self.total, self.done = np.zeros(0, np.float32), 0, 0, 0   # buffer starts at sample s0
 
     def _frames(self, f1: int) -> np.ndarray:
@@ -124,7 +132,7 @@ class FeatureStream:
         c = np.asarray(chunk, np.float32)
         if c.size: c = prepare_wave(c, self.sr, name="audio chunk")[0]
         self.wave, self.total = np.concatenate([self.wave, c]), self.total + c.size
-        return self._frames(int(self.total * self.fps // self.sr))                       # frames whose instant has passed
+        return self._frames(int(max(0, self.total - self.ahead) * self.fps // self.sr))     # instant + look-ahead has passed
 
     def finish(self) -> np.ndarray:
         "Features of the last frames (up to `natural_frames` of all the audio)."
@@ -133,37 +141,126 @@ class FeatureStream:
     @property
     def num_frames(self) -> int: return int(round(self.total / self.sr * self.fps))    # as `DMS.__call__` counts them
 
+# %% ../nbs/10c_stream.ipynb #7ba772f0
+class StageClock:
+    "Per chunk: wall and CPU ms since `start()` and CPU ms per stage (`with clock('audio'): ...`), appended to `rows` if given."
+    def __init__(self, rows: list | None = None): self.rows, self.row, self.t0 = rows, {}, (0.0, 0.0)
+    def start(self): self.row, self.t0 = {}, (time.perf_counter(), time.thread_time())
+
+    @contextmanager
+    def __call__(self, stage: str):
+        c = time.thread_time()
+        try: yield
+        finally: self.row[f"{stage}_ms"] = self.row.get(f"{stage}_ms", 0.0) + 1e3 * (time.thread_time() - c)
+
+    def close(self, **info) -> dict:
+        "End the chunk's row; kept only in `rows` (a stream without `timings` holds no history)."
+        w, c = self.t0
+        row = dict(wall_ms=1e3 * (time.perf_counter() - w), cpu_ms=1e3 * (time.thread_time() - c), **self.row, **info)
+        if self.rows is not None: self.rows.append(row)
+        return row
+
 # %% ../nbs/10c_stream.ipynb #1cb53a6c
 @patch
-def _stream_piece(self: DMS, state: dict, start: int, tokens, last: int | None = None) -> Motion:
-    "New tokens `(1, m, k)` from token `start` -> the `Motion` of their frames (decoded with `state`'s earlier tokens)."
-    ctx = state["tokens"]                                                            # (1, c, k): left context
-    f, c = self.frames_per_token, ctx.shape[1]
-    with torch.inference_mode():
-        feats = self.global_predictor.fill_root(self.tokenizer.decode(torch.cat([ctx, tokens], 1)))  # (1, 4(c+m), D)
-    feats = feats[0, c * f:].float().cpu().numpy()[:last]
-    state["tokens"] = torch.cat([ctx, tokens], 1)[:, -state["context"]:]
-    return Motion(state["root"](feats), fps=self.fps, conditions=dict(start_frame=start * f, tokens=tokens[0].tolist()))
+def _stream_piece(self: DMS, state: dict, tokens, clock: StageClock, n_frames: int | None = None) -> Motion | None:
+    "New tokens `(1, m, k)` -> `Motion` of the tokens not yet shown but the last `lag` (all, up to frame `n_frames`, at the end)."
+    f, t0, shown = self.frames_per_token, state["t0"], state["shown"]
+    toks = torch.cat([state["tokens"], tokens], 1)                  # (1, c, k): tokens t0.. (context, then unshown)
+    end = t0 + toks.shape[1] if n_frames is not None else max(shown, t0 + toks.shape[1] - state["lag"])
+    keep = max(t0, min(end, shown) - state["context"])              # the left context the next decode needs
+    state["tokens"], state["t0"], state["shown"] = toks[:, keep - t0:], keep, end
+    if end == shown: return None
+    with torch.inference_mode():   # decode context + new; the decoder also sees the `lag` tokens after the piece
+        with clock("tokenizer"): feats = self.tokenizer.decode(toks)                   # (1, 4c, D)
+        with clock("global"): feats = self.global_predictor.fill_root(feats)
+    with clock("root"):
+        feats = feats[0, (shown - t0) * f:(end - t0) * f].float().cpu().numpy()
+        if n_frames is not None: feats = feats[:max(0, n_frames - shown * f)]       # the audio's end
+        if not len(feats): return None
+        pos = state["root"](feats)
+    return Motion(pos, fps=self.fps, conditions=dict(start_frame=shown * f, tokens=toks[0, shown - t0:end - t0].tolist()))
 
 @patch
 def stream(self: DMS, chunks, sample_rate: int, text=None, timeline=None, lookahead: float = 1.0, step: float = 1.0,
-           steps: int = 24, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
-           context: float = 2.0, decode_context: int = 16):
+           steps: int = 8, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
+           context: float = 1.5, decode_context: int = 16, decode_lag: int = 2, timings: list | None = None):
     "Yield consecutive `Motion` pieces as mono audio `chunks` arrive: each `step` s of audio gives the next `step` s of motion, once `lookahead` s more are in."
     if text is not None and timeline: raise ValueError("stream takes text or timeline, not both")
+    if decode_lag < 0: raise ValueError(f"decode_lag must be >= 0 tokens, got {decode_lag}")
     if timeline: cond = dict(conditions=TimelineText(timeline_spans(timeline), self._encode_texts))
-    else: cond = dict(zip(("text", "text_mask"), self._text_context(text) or (None, None)))
-    toks = TokenStream(self.generator, step_s=step, lookahead_s=lookahead, seed=seed, fps=self.fps, steps=steps,
+    else: cond = dict(zip(("text", "text_mask"), self._text_context(text) or (None, None)))   # encoded once
+    toks = TokenStream(self.generator, step_s=step, lookahead_s=0.0, seed=seed, fps=self.fps, steps=steps,
                        guidance=guidance, temperature=temperature, use_critic=use_critic, **cond)
-    audio = FeatureStream(self.audio_features, sample_rate, context)
-    state = dict(tokens=torch.zeros(1, 0, self.generator.cfg.num_streams, dtype=torch.long, device=self.device),
-                 root=RootStitch(self.codes), context=max(1, int(decode_context)))
+    audio = FeatureStream(self.audio_features, sample_rate, context, lookahead)     # the look-ahead is in the features
+    state = dict(tokens=torch.zeros(1, 0, self.generator.cfg.num_streams, dtype=torch.long, device=self.device), t0=0,
+                 shown=0, root=RootStitch(self.codes), context=max(1, int(decode_context)), lag=int(decode_lag))
+    clock, done = StageClock(timings), 0
     for chunk in chunks:
-        f = audio.push(chunk)
-        if len(f):
-            for start, tok in toks.push(f): yield self._stream_piece(state, start, tok)
+        clock.start()
+        with clock("audio"): f = audio.push(chunk)
+        with clock("sampling"): new = toks.push(f) if len(f) else []
+        pieces = [p for _, t in new if (p := self._stream_piece(state, t, clock)) is not None]
+        done += sum(len(p) for p in pieces)
+        clock.close(audio_s=audio.total / audio.sr, frames=done, pieces=len(pieces))
+        yield from pieces
+    clock.start()
     n_frames = audio.num_frames
-    tail = audio.finish()
-    pieces = (toks.push(tail) if len(tail) else []) + toks.finish(math.ceil(n_frames / self.frames_per_token))
-    for start, tok in pieces:   # the last piece stops at the end of the audio
-        yield self._stream_piece(state, start, tok, last=max(0, n_frames - start * self.frames_per_token))
+    with clock("audio"): tail = audio.finish()
+    with clock("sampling"):
+        new = (toks.push(tail) if len(tail) else []) + toks.finish(math.ceil(n_frames / self.frames_per_token))
+    pieces = [p for _, t in new if (p := self._stream_piece(state, t, clock)) is not None]
+    last = self._stream_piece(state, state["tokens"][:, :0], clock, n_frames=n_frames)   # the rest, to the end
+    pieces += [] if last is None else [last]
+    clock.close(audio_s=audio.total / audio.sr, frames=done + sum(len(p) for p in pieces), pieces=len(pieces), final=True)
+    yield from pieces
+
+# %% ../nbs/10c_stream.ipynb #3e84e996
+def feed(wave, sample_rate: int, chunk_s: float = 1.0, realtime: bool = False):
+    "Cut `wave` into `chunk_s` chunks, yielded as live audio would come (`realtime`: each once its last sample is due)."
+    step, t0 = max(1, int(round(chunk_s * sample_rate))), time.perf_counter()
+    for i in range(0, len(wave), step):
+        if realtime: time.sleep(max(0.0, t0 + min(i + step, len(wave)) / sample_rate - time.perf_counter()))
+        yield wave[i:i + step]
+
+STAGES = ("wall_ms", "cpu_ms", "audio_ms", "sampling_ms", "tokenizer_ms", "global_ms", "root_ms")
+
+def latency_summary(rows: list) -> dict:
+    "p50 / p95 / max (ms) of each `STAGES` entry over the chunks that made motion (the end of the audio excluded)."
+    made = [r for r in rows if r["pieces"] and not r.get("final")]
+    if not made: raise ValueError(f"no chunk made motion among {len(rows)} rows; feed more audio than the look-ahead")
+    out = {}
+    for k in STAGES:
+        v = np.array([r.get(k, 0.0) for r in made])
+        out[k] = dict(p50=float(np.percentile(v, 50)), p95=float(np.percentile(v, 95)), max=float(v.max()))
+    return dict(chunks=len(made), **out)
+
+def _rss_mb() -> float | None:
+    "Resident memory of this process (MB), from /proc (Linux); None elsewhere."
+    try:
+        with open("/proc/self/statm") as f: return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError): return None
+
+# %% ../nbs/10c_stream.ipynb #2993adcf
+def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 8, chunk_s: float = 1.0,
+                 lookahead: float = 1.0, threads: int = 1, realtime: bool = False, out=None, seed: int = 0) -> dict:
+    "Latency per chunk of `DMS.stream` on `seconds` of `synth_beat_track`: the bundled pipeline, its generator swapped for an untrained `generator` preset ('bundled': keep it)."
+    from dms.audio import synth_beat_track
+    from dms.generator import generator_config
+    torch.set_num_threads(int(threads))
+    pipe = DMS.from_pretrained()
+    if generator != "bundled":   # the speed of a preset does not depend on its weights
+        g = pipe.generator.cfg
+        torch.manual_seed(seed)
+        pipe.generator = MotionGenerator(generator_config(generator, text_dim=g.text_dim, audio_dim=g.audio_dim,
+                                                          codebook_sizes=g.codebook_sizes, window=g.window)).eval()
+    sr, rows, rss = 22050, [], []
+    wave = synth_beat_track(seconds=seconds, sample_rate=sr)
+    pipe.audio_features(wave[:2 * sr], sr)   # warm up: librosa's first call in a process compiles numba kernels (seconds)
+    for piece in pipe.stream(feed(wave, sr, chunk_s, realtime), sr, text="a person dances to the beat", steps=steps,
+                             lookahead=lookahead, seed=seed, timings=rows):
+        rss.append((rows[-1]["audio_s"], _rss_mb()))
+    res = dict(generator=generator, seconds=seconds, steps=steps, chunk_s=chunk_s, lookahead=lookahead, threads=threads,
+               realtime=realtime, summary=latency_summary(rows), rss_mb=rss, rows=rows)
+    if out is not None:
+        with open(out, "w") as f: json.dump(res, f)
+    return res

@@ -18,8 +18,8 @@ from .core import atomic_write, get_logger, module_device, seed_everything
 from .checkpoint import save_checkpoint, latest_checkpoint, load_checkpoint, config_to_dict, read_json
 
 # %% auto #0
-__all__ = ['log', 'TrainConfig', 'cosine_with_warmup', 'History', 'get_rng_state', 'set_rng_state', 'DistInfo', 'dist_info',
-           'init_distributed', 'make_loader', 'to_device', 'TrainingStopped', 'stop_on_sigterm', 'fit']
+__all__ = ['log', 'TrainConfig', 'cosine_with_warmup', 'History', 'TrainResult', 'get_rng_state', 'set_rng_state', 'DistInfo',
+           'dist_info', 'init_distributed', 'make_loader', 'to_device', 'TrainingStopped', 'stop_on_sigterm', 'fit']
 
 # %% ../nbs/05b_train.ipynb #c207b06b
 log = get_logger("train")
@@ -86,6 +86,24 @@ class History(list):
         ax.set_xlabel("step"); ax.legend()
         if logy: ax.set_yscale("log")
         return ax
+
+# %% ../nbs/05b_train.ipynb #202165a8
+@dataclass(frozen=True)
+class TrainResult:
+    "What every `train_*` returns: the trained model (eval mode), its `History` and its final metrics (as in metrics.json)."
+    model: torch.nn.Module
+    history: History
+    metrics: dict
+
+    # the shapes the trainers returned before 0.2 keep working until 0.3: `res["model"]`, `res["val_..."]`,
+    # `res.get(...)`, `res.items()` (a dict of metrics + model + history) and `model, history = res` (train_evaluator)
+    def _as_dict(self) -> dict: return {**self.metrics, "model": self.model, "history": self.history}
+    def __getitem__(self, key): return self._as_dict()[key]
+    def get(self, key, default=None): return self._as_dict().get(key, default)
+    def __contains__(self, key) -> bool: return key in self._as_dict()
+    def keys(self): return self._as_dict().keys()
+    def items(self): return self._as_dict().items()
+    def __iter__(self): return iter((self.model, self.history))
 
 # %% ../nbs/05b_train.ipynb #0747ec15
 def get_rng_state() -> dict:

@@ -13,12 +13,13 @@ import numpy as np
 from .core import check_array, to_numpy, atomic_write
 
 # %% auto #0
-__all__ = ['PART_NAMES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets', 'offscreen_pyvista',
-           'blend_color', 'TubeFigure', 'Scene', 'render_png', 'render_frames', 'render_video', 'embed_video',
-           'playback_controls', 'show']
+__all__ = ['PART_NAMES', 'FIGURES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets',
+           'offscreen_pyvista', 'blend_color', 'TubeFigure', 'Scene', 'render_png', 'render_frames', 'MannequinFigure',
+           'SticksInMannequin', 'render_video', 'embed_video', 'playback_controls', 'show']
 
 # %% ../nbs/09_viewer.ipynb #e2b10bbc
-PART_NAMES = ("body", "left_hand", "right_hand")
+from .skeleton import PARTS
+PART_NAMES = PARTS   # deprecated alias of dms.skeleton.PARTS; goes in 0.3.0
 
 @dataclass
 class Track:
@@ -28,6 +29,7 @@ class Track:
     parts: np.ndarray           # (j,) int: 0 body, 1 left hand, 2 right hand
     fps: float = 30.0           # frames per second of `positions`
     name: str = ""              # label drawn above the figure ('' for none)
+    skeleton: object = None     # the Skeleton the joints follow (None for a bare parents list): the mesh needs it
     @property
     def num_frames(self) -> int: return self.positions.shape[0]
     @property
@@ -36,17 +38,11 @@ class Track:
     def bones(self) -> np.ndarray: return np.array([(p, j) for j, p in enumerate(self.parents) if p >= 0], dtype=np.int64).reshape(-1, 2)
 
 # %% ../nbs/09_viewer.ipynb #6fb2f1d7
-def _skeleton_by_joints(num_joints: int):
-    from dms import skeleton as sk
-    preferred = {52: "smplx52", 22: "t2m22"}
-    if num_joints in preferred: return sk.get_skeleton(preferred[num_joints])
-    for s in sk.SKELETONS.values():
-        if s.num_joints == num_joints: return s
-    raise ValueError(f"no registered skeleton has {num_joints} joints; pass skeleton= (a Skeleton, a name or a parents list)")
-
 def resolve_rig(skeleton, num_joints: int) -> tuple[tuple, np.ndarray]:
     "`(parents, parts)` for `skeleton` (Skeleton, name, parents list or None) checked against `num_joints`."
-    if skeleton is None: skeleton = _skeleton_by_joints(num_joints)
+    if skeleton is None:
+        from dms.skeleton import skeleton_for_joints
+        skeleton = skeleton_for_joints(num_joints)
     elif isinstance(skeleton, str):
         from dms.skeleton import get_skeleton
         skeleton = get_skeleton(skeleton)
@@ -59,7 +55,7 @@ def resolve_rig(skeleton, num_joints: int) -> tuple[tuple, np.ndarray]:
     if any(p < -1 or p >= num_joints or p == j for j, p in enumerate(parents)):
         raise ValueError(f"skeleton parents must lie in [-1, {num_joints}), got {parents}")
     parts = np.zeros(num_joints, dtype=np.int64)
-    for i, pname in enumerate(PART_NAMES[1:], start=1):
+    for i, pname in enumerate(PARTS[1:], start=1):
         parts[list(part_map.get(pname, ()))] = i
     return parents, parts
 
@@ -76,7 +72,10 @@ def _to_track(m, skeleton, fps, name) -> Track:
     fps = 30.0 if fps is None else float(fps)
     if not fps > 0: raise ValueError(f"fps must be > 0, got {fps}")
     parents, parts = resolve_rig(skeleton, pos.shape[1])
-    return Track(np.ascontiguousarray(pos), parents, parts, fps, name or "")
+    if isinstance(skeleton, str) or skeleton is None:
+        from dms.skeleton import get_skeleton, skeleton_for_joints
+        skeleton = skeleton_for_joints(pos.shape[1]) if skeleton is None else get_skeleton(skeleton)
+    return Track(np.ascontiguousarray(pos), parents, parts, fps, name or "", skeleton if hasattr(skeleton, "parents") else None)
 
 def as_tracks(motions, skeleton=None, fps=None, names=None) -> list[Track]:
     "A list of `Track`s from a Motion, a (T, J, 3) array, or a list/tuple of them (`skeleton`, `fps` fill in gaps)."
@@ -107,6 +106,7 @@ class ViewStyle:
     tube_sides: int = 8                           # polygon sides of a bone tube (HTML size grows with it)
     sphere_resolution: int = 10                   # theta resolution of a joint sphere
     background: str = "#ffffff"                   # window background
+    mesh_opacity: float = 0.45                    # the mannequin drawn over the sticks (figure='both')
     floor_color: str = "#eeeeee"                  # floor plane
     grid_color: str = "#b8b8b8"                   # floor grid lines
     grid_step: float = 0.5                        # grid spacing (m)
@@ -186,7 +186,10 @@ class Scene:
                  camera="frame", trajectory=True, floor=True, ghosts=0, style: ViewStyle | None = None, labels=True,
                  figure=None):
         if camera not in ("frame", "follow"): raise ValueError(f"camera must be 'frame' or 'follow', got {camera!r}")
-        figure = TubeFigure if figure is None else figure   # a class: figure(plotter, track, style, scale) with set_pose
+        figure = TubeFigure if figure is None else figure   # a name in FIGURES, or a class figure(plotter, track, style, scale)
+        if isinstance(figure, str):
+            if figure not in FIGURES: raise ValueError(f"figure must be one of {sorted(FIGURES)} or a class, got {figure!r}")
+            figure = FIGURES[figure]
         if not (isinstance(figure, type) and callable(getattr(figure, "set_pose", None))):
             raise ValueError(f"figure must be a class with a set_pose method (like TubeFigure), got {figure!r}")
         size = tuple(int(s) for s in size)
@@ -332,6 +335,48 @@ def render_frames(motions, frames=None, size=(480, 480), skeleton=None, **scene_
         out = []
         for f in idx: sc.set_frame(f); out.append(sc.image())
     return np.stack(out)
+
+# %% ../nbs/09_viewer.ipynb #06417fed
+class MannequinFigure:
+    "The `.glb` mannequin of one track (`dms.gltf.skin_mannequin`) in three part colours; `set_pose` re-skins it."
+    def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0, opacity: float = 1.0):
+        import vtk
+        from dms.gltf import gltf_offsets, mannequin, skin_mannequin
+        pv = offscreen_pyvista()
+        if track.skeleton is None:
+            raise ValueError("figure 'mannequin' needs a registered skeleton (a name or a Skeleton), got a bare parents list")
+        self.skeleton, self.offsets = track.skeleton, gltf_offsets(track.positions, track.skeleton)   # the .glb's rest
+        self.mesh = V, F, Jv = mannequin(track.skeleton, self.offsets)
+        self.root, self.rel = track.positions[:, 0], track.positions - track.positions[:, :1]   # (t, 3), (t, j, 3)
+        self.skinned = skin_mannequin(track.positions, track.skeleton, self.offsets, self.mesh)[0]   # (t, v, 3), one IK
+        self.polys = []                                                   # (vertex ids, PolyData) per part
+        for part in range(3):
+            tri = F[track.parts[Jv[F[:, 0]]] == part]
+            if not len(tri): continue
+            used = np.unique(tri)
+            pd = pv.PolyData(V[used].copy(), faces=np.c_[np.full(len(tri), 3), np.searchsorted(used, tri)].ravel())
+            normals = vtk.vtkPolyDataNormals(); normals.SetInputData(pd); normals.SplittingOff()   # follow every pose
+            plotter.add_mesh(normals, color=blend_color(style.part_colors[part], fade), smooth_shading=True, opacity=opacity)
+            self.polys.append((used, pd))
+
+    def set_pose(self, pose: np.ndarray):
+        "Skin the mesh to `pose` (j, 3): a frame of the track (moved) from the cache, any other pose by its own IK."
+        from dms.gltf import skin_mannequin
+        gap = np.abs(self.rel - (pose - pose[:1])).reshape(len(self.rel), -1).max(1)       # (t,)
+        i = int(gap.argmin())
+        V = self.skinned[i] + (pose[0] - self.root[i]) if gap[i] < 1e-6 else \
+            skin_mannequin(pose[None], self.skeleton, self.offsets, self.mesh)[0][0]
+        for used, pd in self.polys: pd.points = V[used]
+
+class SticksInMannequin:
+    "The stick figure inside a half-transparent mannequin (`style.mesh_opacity`)."
+    def __init__(self, plotter, track: Track, style: ViewStyle, scale: float):
+        self.figures = (TubeFigure(plotter, track, style, scale),
+                        MannequinFigure(plotter, track, style, scale, opacity=style.mesh_opacity))
+    def set_pose(self, pose: np.ndarray):
+        for f in self.figures: f.set_pose(pose)
+
+FIGURES = {"sticks": TubeFigure, "mannequin": MannequinFigure, "both": SticksInMannequin}   # Scene(figure=NAME)
 
 # %% ../nbs/09_viewer.ipynb #548235e5
 def _round16(size) -> tuple:

@@ -19,18 +19,17 @@ from .representation import FeatureLayout, drop_root_xz
 from fastcore.basics import patch
 
 # %% auto #0
-__all__ = ['PARTS', 'PART_DIMS', 'PRESETS', 'log', 'PRETRAINED', 'VQConfig', 'check_preset', 'vq_config', 'sq_dists', 'kmeans',
-           'Quantizer', 'codebook_stats', 'ResBlock', 'res_stack', 'Encoder', 'Decoder', 'VQOutput', 'VQVAE',
-           'count_params', 'PartNormalizer', 'TokenizerConfig', 'tokenizer_config', 'WholeBodyTokenizer',
-           'tokenizer_step', 'clip_features', 'split_names', 'window_batches', 'reconstruction_metrics',
-           'train_tokenizer', 'load_tokenizer']
+__all__ = ['PART_DIMS', 'PRESETS', 'BODY_ONLY', 'VQConfig', 'check_preset', 'vq_config', 'sq_dists', 'kmeans', 'Quantizer',
+           'codebook_stats', 'ResBlock', 'res_stack', 'Encoder', 'Decoder', 'VQOutput', 'VQVAE', 'count_params',
+           'stream_names', 'PartNormalizer', 'TokenizerConfig', 'tokenizer_config', 'WholeBodyTokenizer',
+           'tokenizer_step']
 
 # %% ../nbs/05_vqvae.ipynb #128db027
-PARTS = ("body", "left_hand", "right_hand")  # the three token streams, in this order
-def _vq_input_dim(part, codes="gpvc", skeleton="smplx52") -> int:
-    "Features per frame a part VQ-VAE sees: the part's block of the layout (the body without its root xz velocity)."
+from .skeleton import PARTS   # the three token streams, in this order (one name for them, in the registry)
+def _vq_input_dim(part, codes="gpvc", skeleton="smplx52", keep_root_xz: bool = False) -> int:
+    "Features per frame a part VQ-VAE sees: the part's block of the layout (the body without its root xz velocity unless kept)."
     dim = FeatureLayout(skeleton, codes, part=part).dim
-    return drop_root_xz(np.zeros((1, dim), np.float32)).shape[-1] if part == "body" else dim
+    return drop_root_xz(np.zeros((1, dim), np.float32)).shape[-1] if part == "body" and not keep_root_xz else dim
 PART_DIMS = {p: _vq_input_dim(p) for p in PARTS}  # gpvc on smplx52: body 135, hands 90 each
 
 @dataclass(frozen=True)
@@ -75,19 +74,21 @@ def check_preset(preset) -> str:
         raise ValueError(f"preset must be one of {PRESETS}{hint}, got {preset!r}")
     return preset
 
-def _part_dim(part):
-    if part not in PART_DIMS: raise ValueError(f"part must be one of {PARTS}, got {part!r}")
-    return PART_DIMS[part]
+def _part_dim(part, codes="gpvc", skeleton="smplx52", keep_root_xz=False):
+    if part not in PARTS: raise ValueError(f"part must be one of {PARTS}, got {part!r}")
+    if (codes, skeleton, keep_root_xz) == ("gpvc", "smplx52", False): return PART_DIMS[part]
+    return _vq_input_dim(part, codes, skeleton, keep_root_xz)
 
-def vq_config(preset: str = "tiny", part: str = "body", **overrides) -> VQConfig:
-    "The `VQConfig` of `preset` (one of `PRESETS`) for `part` ('body', 'left_hand', 'right_hand')."
+def vq_config(preset: str = "tiny", part: str = "body", codes: str = "gpvc", skeleton: str = "smplx52",
+              keep_root_xz: bool = False, **overrides) -> VQConfig:
+    "The `VQConfig` of `preset` (one of `PRESETS`) for `part` ('body', 'left_hand', 'right_hand') of a feature layout."
     body = part == "body"
     presets = dict(
         tiny=dict(width=64, depth=2, code_dim=32 if body else 16, num_codes=128, kmeans_iters=25),
         small=dict(width=128, depth=3, code_dim=64 if body else 32, num_codes=256, kmeans_iters=50),
         paper=dict(width=768, depth=8 if body else 3, code_dim=512 if body else 256, num_codes=512),
         large=dict(width=1024, depth=12 if body else 4, code_dim=512 if body else 256, num_codes=1024))
-    kw = dict(input_dim=_part_dim(part), beta=0.25 if body else 0.02, recon_weight=2.0 if body else 1.0, **presets[check_preset(preset)])
+    kw = dict(input_dim=_part_dim(part, codes, skeleton, keep_root_xz), beta=0.25 if body else 0.02, recon_weight=2.0 if body else 1.0, **presets[check_preset(preset)])
     return VQConfig(**{**kw, **overrides})
 
 # %% ../nbs/05_vqvae.ipynb #faf6a98a
@@ -342,10 +343,16 @@ def count_params(m: nn.Module) -> int: return sum(p.numel() for p in m.parameter
 # %% ../nbs/05_vqvae.ipynb #56e3c08d
 from .representation import FeatureLayout, Normalizer, split_parts, merge_parts, drop_root_xz, insert_root_xz
 
+def stream_names(skeleton="smplx52") -> tuple:
+    "The token streams of `skeleton`: its parts (in `PARTS` order) that have joints; ('body',) on body-only `t2m22`."
+    sk = get_skeleton(skeleton)
+    return tuple(p for p in PARTS if sk.parts.get(p))
+
 class PartNormalizer:
-    "One `Normalizer` per part (body, left_hand, right_hand) of full `gpvc` features."
+    "One `Normalizer` per token stream (body, left_hand, right_hand; the body alone on `t2m22`) of full features."
     def __init__(self, parts: dict, codes: str = "gpvc", skeleton: str = "smplx52"):
-        if set(parts) != set(PARTS): raise ValueError(f"parts must have keys {PARTS}, got {sorted(parts)}")
+        want = stream_names(skeleton)
+        if set(parts) != set(want): raise ValueError(f"parts must have keys {want} for skeleton {skeleton!r}, got {sorted(parts)}")
         self.parts, self.codes, self.skeleton = dict(parts), codes, skeleton
 
     @classmethod
@@ -353,7 +360,7 @@ class PartNormalizer:
         "Fit on raw full features: an array (..., D) or a list of (T_i, D) arrays."
         feats = features if isinstance(features, (list, tuple)) else [features]
         split = [split_parts(np.asarray(f, np.float32), codes, skeleton) for f in feats]
-        return cls({p: Normalizer.fit([s[p] for s in split], codes, skeleton, part=p) for p in PARTS}, codes, skeleton)
+        return cls({p: Normalizer.fit([s[p] for s in split], codes, skeleton, part=p) for p in stream_names(skeleton)}, codes, skeleton)
 
     def normalize(self, features) -> dict:
         "Raw full features (..., D) -> dict of normalized part features."
@@ -368,42 +375,70 @@ class PartNormalizer:
 
     @classmethod
     def load(cls, folder) -> "PartNormalizer":
-        parts = {p: Normalizer.load(Path(folder) / f"normalizer_{p}.npz") for p in PARTS}
-        return cls(parts, parts["body"].layout.codes, parts["body"].layout.skeleton.name)
+        body = Normalizer.load(Path(folder) / "normalizer_body.npz")
+        sk = body.layout.skeleton.name
+        parts = {p: body if p == "body" else Normalizer.load(Path(folder) / f"normalizer_{p}.npz") for p in stream_names(sk)}
+        return cls(parts, body.layout.codes, sk)
 
 # %% ../nbs/05_vqvae.ipynb #c2f5f174
 @dataclass(frozen=True)
 class TokenizerConfig:
-    body: VQConfig              # body VQ-VAE (input 135)
-    left_hand: VQConfig         # left hand VQ-VAE (input 90)
-    right_hand: VQConfig        # right hand VQ-VAE (input 90)
-    codes: str = "gpvc"         # feature letter codes of the full vector
-    skeleton: str = "smplx52"   # skeleton of the features
+    body: VQConfig                      # body VQ-VAE (input 135; 263 in body-only HumanML3D mode)
+    left_hand: VQConfig | None = None   # left hand VQ-VAE (input 90); None on a skeleton without hands (t2m22)
+    right_hand: VQConfig | None = None  # right hand VQ-VAE (input 90); None on a skeleton without hands
+    codes: str = "gpvc"                 # feature letter codes of the full vector
+    skeleton: str = "smplx52"           # skeleton of the features; its parts with joints are the token streams
+    keep_root_xz: bool = False          # True: the body stream keeps the root xz velocity and no global predictor is needed
 
-def tokenizer_config(preset: str = "tiny", **overrides) -> TokenizerConfig:
-    "The three part configs of `preset`, each with `overrides` (e.g. `affine=False`)."
-    return TokenizerConfig(**{p: vq_config(preset, p, **overrides) for p in PARTS})
+    def __post_init__(self):
+        want = stream_names(self.skeleton)
+        bad = [p for p in PARTS if (getattr(self, p) is not None) != (p in want)]
+        if bad: raise ValueError(f"TokenizerConfig on {self.skeleton!r} needs a VQConfig for each of {want} and None "
+                                 f"for the other parts; got {', '.join(f'{p}={getattr(self, p)!r:.40}' for p in bad)}")
+
+    @property
+    def streams(self) -> tuple: return stream_names(self.skeleton)      # token stream names, in order
+    @property
+    def parts(self) -> dict: return {p: getattr(self, p) for p in self.streams}
+
+# HumanML3D body-only mode: its own 263-d features (gprvc on t2m22), root velocity kept in the body stream
+BODY_ONLY = dict(codes="gprvc", skeleton="t2m22", keep_root_xz=True)
+
+def tokenizer_config(preset: str = "tiny", codes: str = "gpvc", skeleton: str = "smplx52", keep_root_xz: bool = False,
+                     **overrides) -> TokenizerConfig:
+    "One part config of `preset` per token stream of the layout, each with `overrides` (e.g. `affine=False`)."
+    lay = dict(codes=codes, skeleton=skeleton, keep_root_xz=keep_root_xz)
+    return TokenizerConfig(**{p: vq_config(preset, p, **lay, **overrides) for p in stream_names(skeleton)}, **lay)
 
 # %% ../nbs/05_vqvae.ipynb #f592d5b8
 class WholeBodyTokenizer(nn.Module):
-    "Body, left-hand and right-hand VQ-VAEs + per-part normalization: features (b, t, 317) <-> codes (b, t/4, 3)."
-    def __init__(self, body: VQVAE, left_hand: VQVAE, right_hand: VQVAE, normalizer: PartNormalizer,
-                 codes: str = "gpvc", skeleton: str = "smplx52"):
+    "One VQ-VAE per token stream of the layout + per-part normalization: features (b, t, D) <-> codes (b, t/4, k)."
+    def __init__(self, body: VQVAE, left_hand: VQVAE | None = None, right_hand: VQVAE | None = None,
+                 normalizer: PartNormalizer | None = None, codes: str = "gpvc", skeleton: str = "smplx52",
+                 keep_root_xz: bool = False):
         super().__init__()
-        self.body, self.left_hand, self.right_hand = body, left_hand, right_hand
-        self.config = TokenizerConfig(body.cfg, left_hand.cfg, right_hand.cfg, codes, skeleton)
+        if not isinstance(normalizer, PartNormalizer): raise ValueError(f"normalizer must be a PartNormalizer, got {type(normalizer).__name__}")
+        # streams (body, hands; the body alone on t2m22) come from the skeleton; the config checks each has a VQ-VAE
+        self.config = TokenizerConfig(*(getattr(m, "cfg", None) for m in (body, left_hand, right_hand)), codes, skeleton, keep_root_xz)
+        for p, m in zip(PARTS, (body, left_hand, right_hand)):
+            if m is not None: setattr(self, p, m)   # submodules named by part: the state-dict keys of 0.1.0
         self.layout = FeatureLayout(skeleton, codes)
         self.normalizer = normalizer
-        if not isinstance(normalizer, PartNormalizer): raise ValueError(f"normalizer must be a PartNormalizer, got {type(normalizer).__name__}")
-        for p in PARTS:  # the statistics travel with the weights (one safetensors file)
+        for p in self.streams:  # the statistics travel with the weights (one safetensors file)
             self.register_buffer(f"mean_{p}", torch.as_tensor(normalizer.parts[p].mean)); self.register_buffer(f"std_{p}", torch.as_tensor(normalizer.parts[p].std))
 
     @property
-    def vqvaes(self) -> dict: return dict(body=self.body, left_hand=self.left_hand, right_hand=self.right_hand)
+    def streams(self) -> tuple: return self.config.streams              # ('body', 'left_hand', 'right_hand') or ('body',)
+    @property
+    def vqvaes(self) -> dict: return {p: getattr(self, p) for p in self.streams}
     @property
     def codebook_sizes(self) -> tuple: return tuple(m.cfg.num_codes for m in self.vqvaes.values())
     @property
     def downsample(self) -> int: return self.body.cfg.downsample
+    @property
+    def fps(self) -> float: return float(get_skeleton(self.config.skeleton).fps)   # 30 (smplx52), 20 (t2m22)
+    @property
+    def needs_global(self) -> bool: return not self.config.keep_root_xz  # decoded root xz velocity is 0 until predicted
 
 # %% ../nbs/05_vqvae.ipynb #b6b1d3a8
 @patch
@@ -413,20 +448,19 @@ def _denorm(self: WholeBodyTokenizer, p, x): return x * getattr(self, f"std_{p}"
 
 @patch
 def parts_in(self: WholeBodyTokenizer, features: torch.Tensor) -> dict:
-    "Raw features (b, t, D) -> normalized part inputs of the VQ-VAEs (body without root xz)."
+    "Raw features (b, t, D) -> normalized part inputs of the VQ-VAEs (body without root xz unless `keep_root_xz`)."
     parts = split_parts(features, self.config.codes, self.config.skeleton)
     parts = {p: self._norm(p, x) for p, x in parts.items()}
-    parts["body"] = drop_root_xz(parts["body"])  # (b, t, 135)
+    if not self.config.keep_root_xz: parts["body"] = drop_root_xz(parts["body"])  # (b, t, 135)
     return parts
 
 @patch
 def parts_out(self: WholeBodyTokenizer, parts: dict) -> torch.Tensor:
-    "Normalized VQ-VAE outputs -> raw features (b, t, D) with root xz velocity 0."
-    body = parts["body"]
-    parts = dict(parts, body=insert_root_xz(body, body.new_zeros(body.shape[:-1] + (2,))))
+    "Normalized VQ-VAE outputs -> raw features (b, t, D); the root xz velocity is 0 unless the body stream keeps it."
+    body, keep = parts["body"], self.config.keep_root_xz
+    if not keep: parts = dict(parts, body=insert_root_xz(body, body.new_zeros(body.shape[:-1] + (2,))))
     out = merge_parts({p: self._denorm(p, x) for p, x in parts.items()}, self.config.codes, self.config.skeleton)
-    xz = slice(self.layout.root.start + 1, self.layout.root.start + 3)
-    out[..., xz] = 0.0
+    if not keep: out[..., self.layout.root.start + 1: self.layout.root.start + 3] = 0.0
     return out
 
 # %% ../nbs/05_vqvae.ipynb #22005861
@@ -434,7 +468,7 @@ def parts_out(self: WholeBodyTokenizer, parts: dict) -> torch.Tensor:
 def _check_features(self: WholeBodyTokenizer, features, name="features"):
     check_tensor(features, name, ndim=3)
     if features.shape[-1] != self.layout.dim:
-        raise ValueError(f"{name} must have shape (b, t, {self.layout.dim}) for codes {self.config.codes!r}, got {tuple(features.shape)}")
+        raise ValueError(f"{name} must have shape (b, t, {self.layout.dim}) for codes {self.config.codes!r} on {self.config.skeleton!r}, got {tuple(features.shape)}")
     if features.shape[1] == 0: raise ValueError(f"{name} must have at least one frame, got shape {tuple(features.shape)}")
     pad = -features.shape[1] % self.downsample
     return torch.cat([features, features[:, -1:].expand(-1, pad, -1)], 1) if pad else features
@@ -442,17 +476,18 @@ def _check_features(self: WholeBodyTokenizer, features, name="features"):
 @patch
 @torch.no_grad()
 def encode(self: WholeBodyTokenizer, features: torch.Tensor) -> torch.Tensor:
-    "Raw features (b, t, D) -> codes (b, ceil(t/4), 3) long. Never changes the model."
+    "Raw features (b, t, D) -> codes (b, ceil(t/4), k) long, one column per stream. Never changes the model."
     parts = self.parts_in(self._check_features(features))
-    return torch.stack([self.vqvaes[p].encode(parts[p]) for p in PARTS], -1)  # (b, n, k)
+    return torch.stack([self.vqvaes[p].encode(parts[p]) for p in self.streams], -1)  # (b, n, k)
 
 @patch
 @torch.no_grad()
 def decode(self: WholeBodyTokenizer, codes: torch.Tensor) -> torch.Tensor:
-    "Codes (b, n, 3) -> raw features (b, 4n, D) with root xz velocity 0 (fill it with the global motion predictor). No autograd graph."
+    "Codes (b, n, k) -> raw features (b, 4n, D); root xz velocity 0 unless kept (fill it with the global predictor). No autograd graph."
     check_tensor(codes, "codes", ndim=3)
-    if codes.shape[-1] != len(PARTS): raise ValueError(f"codes must have shape (b, n, {len(PARTS)}), got {tuple(codes.shape)}")
-    return self.parts_out({p: self.vqvaes[p].decode(codes[..., i]) for i, p in enumerate(PARTS)})
+    k = len(self.streams)
+    if codes.shape[-1] != k: raise ValueError(f"codes must have shape (b, n, {k}) for the streams {self.streams}, got {tuple(codes.shape)}")
+    return self.parts_out({p: self.vqvaes[p].decode(codes[..., i]) for i, p in enumerate(self.streams)})
 
 # %% ../nbs/05_vqvae.ipynb #7afb6d7b
 @patch
@@ -460,7 +495,7 @@ def training_step(self: WholeBodyTokenizer, features: torch.Tensor) -> dict:
     "One batch of raw windows (b, t, D) -> {'loss': tensor, '<part>_<stat>': float, ...}."
     parts = self.parts_in(self._check_features(features))
     logs, loss = {}, 0.0
-    for p in PARTS:
+    for p in self.streams:
         out = self.vqvaes[p](parts[p])
         loss = loss + out.loss
         logs.update({f"{p}_{k}": v for k, v in out.stats.items()})
@@ -472,7 +507,8 @@ def tokenizer_step(model: WholeBodyTokenizer, batch) -> dict:
 
 @patch(cls_method=True)
 def from_config(cls: WholeBodyTokenizer, cfg: TokenizerConfig, normalizer: PartNormalizer):
-    return cls(VQVAE(cfg.body), VQVAE(cfg.left_hand), VQVAE(cfg.right_hand), normalizer, cfg.codes, cfg.skeleton)
+    vq = [None if c is None else VQVAE(c) for c in (cfg.body, cfg.left_hand, cfg.right_hand)]
+    return cls(*vq, normalizer, cfg.codes, cfg.skeleton, cfg.keep_root_xz)
 
 # %% ../nbs/05_vqvae.ipynb #f990a8e3
 from .checkpoint import save_model, verify_dir, read_json, config_from_dict, load_tensors, CheckpointError
@@ -491,132 +527,21 @@ def load(cls: WholeBodyTokenizer, folder, device=None) -> "WholeBodyTokenizer":
     verify_dir(folder)
     cfg = config_from_dict(TokenizerConfig, read_json(folder / "config.json"))
     state = load_tensors(folder / "model.safetensors")
-    norm = PartNormalizer({p: Normalizer(state[f"mean_{p}"].numpy(), state[f"std_{p}"].numpy(), cfg.codes, cfg.skeleton, part=p) for p in PARTS},
+    norm = PartNormalizer({p: Normalizer(state[f"mean_{p}"].numpy(), state[f"std_{p}"].numpy(), cfg.codes, cfg.skeleton, part=p) for p in cfg.streams},
                           cfg.codes, cfg.skeleton)
     model = cls.from_config(cfg, norm)
     try: model.load_state_dict(state)
     except RuntimeError as e: raise CheckpointError(f"weights in {folder / 'model.safetensors'} do not fit its config.json: {e}") from e
     return model.to(device).eval() if device is not None else model.eval()
 
-# %% ../nbs/05_vqvae.ipynb #f68dbaa5
-from .representation import motion_features, features_to_positions
+# %% ../nbs/05_vqvae.ipynb #0b5d3975
+_MOVED = dict(train_tokenizer="dms.tokenizer_training", load_tokenizer="dms.tokenizer_training",
+              reconstruction_metrics="dms.tokenizer_training", clip_features="dms.data", split_names="dms.data",
+              window_batches="dms.data")
 
-def _item_features(item, i, codes, skeleton, dim):
-    "One dataset item -> (float32 (T, D) features, name): a record's features in this layout, else its positions."
-    name = str(getattr(item, "name", f"clip{i}"))
-    if not (hasattr(item, "features") or hasattr(item, "positions")):  # a bare feature array
-        f = np.asarray(item, np.float32)
-        if f.ndim != 2 or f.shape[1] != dim: raise ValueError(f"dataset item {i} must be a clip or a (T, {dim}) feature array, got shape {f.shape}")
-        return f, f"clip{i}"
-    feats, pos = getattr(item, "features", None), getattr(item, "positions", None)
-    if feats is not None and np.ndim(feats) == 2 and np.shape(feats)[1] == dim: return np.asarray(feats, np.float32), name
-    if pos is not None:
-        on = getattr(item, "skeleton", skeleton)
-        if on != skeleton: raise ValueError(f"dataset item {i} ({name!r}) has positions on skeleton {on!r} and no (T, {dim}) features; expected {skeleton!r}")
-        return motion_features(pos, codes, skeleton), name
-    got = f"features of shape {np.shape(feats)}" if feats is not None else "no features"
-    raise ValueError(f"dataset item {i} ({name!r}) has {got} and no positions: expected (T, {dim}) features for codes "
-                     f"{codes!r} on {skeleton!r}, or (T, J, 3) positions")
-
-def clip_features(dataset, codes: str = "gpvc", skeleton: str = "smplx52") -> tuple[list, list]:
-    "Clips or records (`.features` in this layout or `.positions`, `.name`) or raw feature arrays (T, D) -> (list of float32 (T, D) features, names)."
-    dim = FeatureLayout(skeleton, codes).dim
-    out = [_item_features(item, i, codes, skeleton, dim) for i, item in enumerate(dataset)]
-    if not out: raise ValueError("dataset is empty: expected clips or feature arrays")
-    return [f for f, _ in out], [n for _, n in out]
-
-def split_names(names: list, val_fraction: float = 0.15, seed: int = 0) -> tuple[list, list]:
-    "Indices (train, val) holding out whole clips; `a` and `a~mirror` always land on the same side."
-    base = sorted({n.split("~")[0] for n in names})
-    n_val = int(round(val_fraction * len(base))) if len(base) > 1 else 0
-    val = set(np.random.default_rng(seed).permutation(base)[:n_val].tolist()) if n_val else set()
-    tr = [i for i, n in enumerate(names) if n.split("~")[0] not in val]
-    return tr, [i for i, n in enumerate(names) if n.split("~")[0] in val]
-
-# %% ../nbs/05_vqvae.ipynb #d83f3da2
-def window_batches(features: list, window: int, batch_size: int, batches_per_epoch: int = 50, seed: int = 0):
-    "A function epoch -> iterator of `batches_per_epoch` tensors (batch_size, window, D) of random windows."
-    lengths = np.array([len(f) for f in features])
-    ok = np.flatnonzero(lengths >= window)
-    if len(ok) == 0: raise ValueError(f"no clip has at least window={window} frames (longest: {lengths.max()})")
-    p = (lengths[ok] - window + 1) / (lengths[ok] - window + 1).sum()  # every start position equally likely
-    def epoch(e: int):
-        rng = np.random.default_rng([seed, e])
-        for _ in range(batches_per_epoch):
-            idx = rng.choice(ok, size=batch_size, p=p)
-            starts = [int(rng.integers(0, lengths[i] - window + 1)) for i in idx]
-            yield torch.from_numpy(np.stack([features[i][s:s + window] for i, s in zip(idx, starts)]))  # (b, t, D)
-    return epoch
-
-# %% ../nbs/05_vqvae.ipynb #0472810c
-def _chunks(f, window, mult):
-    "Consecutive windows of `window` frames covering `f` (the last one shorter, cut to a multiple of `mult`)."
-    out = [f[s:s + window] for s in range(0, len(f), window)]
-    return [c[:len(c) // mult * mult] for c in out if len(c) >= mult]
-
-@torch.no_grad()
-def reconstruction_metrics(tokenizer: WholeBodyTokenizer, features: list, window: int = 120) -> dict:
-    "Held-out MPJPE (mm) for body and hands and per-part code usage / perplexity of `tokenizer` on raw `features`."
-    was = tokenizer.training; tokenizer.eval()
-    dev, sk = module_device(tokenizer), get_skeleton(tokenizer.config.skeleton)
-    hands = [j for p in ("left_hand", "right_hand") for j in sk.parts[p]]
-    wrist = np.array([sk.parents[min(sk.parts[p])] for p in ("left_hand", "right_hand") for _ in sk.parts[p]])
-    err = dict(body=[], hands=[], hands_wrist=[]); codes_all = []
-    for c in (c for f in features for c in _chunks(f, window, tokenizer.downsample)):  # 4 s windows, as the generator sees
-        x = torch.as_tensor(c, dtype=torch.float32, device=dev)[None]  # (1, t, D)
-        codes = tokenizer.encode(x); codes_all.append(codes[0].cpu())
-        y = tokenizer.decode(codes)[0].cpu().numpy()
-        P, Q = (features_to_positions(a, tokenizer.config.codes, tokenizer.config.skeleton) for a in (c, y))
-        P, Q = P - P[:, :1], Q - Q[:, :1]  # root-aligned (t, j, 3)
-        e = np.linalg.norm(P - Q, axis=-1) * 1000  # (t, j) mm
-        err["body"].append(e[:, 1:22]); err["hands"].append(e[:, hands])
-        ew = np.linalg.norm((P[:, hands] - P[:, wrist]) - (Q[:, hands] - Q[:, wrist]), axis=-1) * 1000
-        err["hands_wrist"].append(ew)
-    tokenizer.train(was)
-    out = {f"mpjpe_{k}_mm": float(np.concatenate([a.reshape(-1) for a in v]).mean()) for k, v in err.items()}
-    codes_all = torch.cat(codes_all, 0)  # (n, k)
-    for i, p in enumerate(PARTS):
-        st = codebook_stats(codes_all[:, i], tokenizer.codebook_sizes[i])
-        out[f"{p}_usage"], out[f"{p}_perplexity"] = st["usage"], st["perplexity"]
-    return out
-
-# %% ../nbs/05_vqvae.ipynb #9f635cd7
-from .train import TrainConfig, fit, History
-log = get_logger("vqvae")
-
-def train_tokenizer(dataset, config="tiny", out_dir=None, steps: int = 1000, seed: int = 0, batch_size: int = 32,
-                    window: int = 64, lr: float = 1e-3, warmup: int = 50, val_fraction: float = 0.15,
-                    eval_every: int = 0, ckpt_dir=None, resume: bool = True, progress: bool = True, stop_at: int | None = None,
-                    **overrides) -> dict:
-    "Train a `WholeBodyTokenizer` (`config`: a preset name or a `TokenizerConfig`) on `dataset`; return its metrics."
-    torch.manual_seed(seed)
-    cfg = tokenizer_config(config, **overrides) if isinstance(config, str) else config
-    if not isinstance(cfg, TokenizerConfig): raise ValueError(f"config must be a preset name or a TokenizerConfig, got {type(config).__name__}")
-    feats, names = clip_features(dataset, cfg.codes, cfg.skeleton)
-    tr, va = split_names(names, val_fraction, seed)
-    train_f, val_f = [feats[i] for i in tr], [feats[i] for i in va]
-    model = WholeBodyTokenizer.from_config(cfg, PartNormalizer.fit(train_f, cfg.codes, cfg.skeleton))
-    tcfg = TrainConfig(lr=lr, warmup=warmup, steps=steps, batch_size=batch_size, eval_every=eval_every, seed=seed,
-                       ckpt_every=0 if ckpt_dir is None else max(steps // 4, 1), log_every=max(1, min(10, steps // 20)))
-    eval_fn = (lambda m: reconstruction_metrics(m, val_f)) if val_f else None
-    hist = fit(model, tokenizer_step, window_batches(train_f, window, batch_size, seed=seed), tcfg, eval_fn=eval_fn,
-               ckpt_dir=ckpt_dir, resume=resume, progress=progress, stop_at=stop_at)
-    metrics = dict(config=asdict(cfg), steps=steps if stop_at is None else min(steps, stop_at), train_clips=len(train_f), val_clips=len(val_f), window=window,
-                   batch_size=batch_size, **{f"val_{k}": v for k, v in (reconstruction_metrics(model, val_f).items() if val_f else [])},
-                   **{f"train_{k}": v for k, v in reconstruction_metrics(model, train_f).items()})
-    if out_dir is not None:
-        out = model.save(out_dir)
-        with atomic_write(out / "metrics.json", "w") as f: json.dump(metrics, f, indent=1)
-        hist.to_json(out / "history.json")
-    metrics["model"], metrics["history"] = model.eval(), hist
-    return metrics
-
-# %% ../nbs/05_vqvae.ipynb #5040d103
-from .core import pretrained_path
-PRETRAINED = pretrained_path()   # the bundled models (dms/pretrained)
-
-def load_tokenizer(folder=None, device=None) -> WholeBodyTokenizer:
-    "A saved `WholeBodyTokenizer` (default: the bundled tiny one in `dms/pretrained/tokenizer`)."
-    folder = Path(folder) if folder is not None else PRETRAINED / "tokenizer"
-    if not (folder / "config.json").is_file(): raise FileNotFoundError(f"no tokenizer in {folder} (expected config.json, model.safetensors)")
-    return WholeBodyTokenizer.load(folder, device)
+def __getattr__(name: str):
+    "Names that moved out of this module resolve (deprecated, until 0.3) to their new home."
+    if name not in _MOVED: raise AttributeError(f"module 'dms.vqvae' has no attribute {name!r}")
+    import importlib, warnings
+    warnings.warn(f"dms.vqvae.{name} moved to {_MOVED[name]}.{name}; the old name goes in 0.3", DeprecationWarning, stacklevel=2)
+    return getattr(importlib.import_module(_MOVED[name]), name)

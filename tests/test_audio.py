@@ -359,3 +359,24 @@ def test_audio_stats_bad_input():
     with pytest.raises(ValueError, match="non-empty list"): fit_audio_stats([np.zeros((3, 2)), np.zeros((3, 4))])
     with pytest.raises(ValueError, match="finite valid frames"): fit_audio_stats([np.zeros((3, 2))], [np.zeros(3, bool)])
     with pytest.raises(ValueError, match="finite valid frames"): fit_audio_stats([np.full((3, 2), np.nan)])
+
+
+def test_librosa_features_equal_librosa_calls_with_cached_filters(lib):
+    "The shared log-mel spectrogram and the cached CQT filter bank change no number: bit-equal to librosa's own calls."
+    import librosa
+    from dms.audio import cached_cqt_filters
+    w = synth_beat_track(seconds=2.5, sample_rate=22050) + np.random.default_rng(1).normal(0, 0.01, int(2.5 * 22050)).astype(np.float32)
+    y, sr = prepare_wave(w, 22050, 15360)
+    ref = dict(envelope=librosa.onset.onset_strength(y=y, sr=sr, hop_length=512)[:, None],
+               mfcc=librosa.feature.mfcc(y=y, sr=sr, n_mfcc=20, hop_length=512).T,
+               chroma=librosa.feature.chroma_cens(y=y, sr=sr, hop_length=512, n_chroma=12).T)
+    build = getattr(librosa.core.constantq, "__vqt_filter_fft")
+    for _ in range(2):                                        # the second call takes the filters from the cache
+        f = lib(w, 22050)
+        for k, r in ref.items(): assert np.array_equal(f[:, lib.slices[k]], r.astype(np.float32)), k
+    assert getattr(librosa.core.constantq, "__vqt_filter_fft") is build   # librosa is left as it was
+    with cached_cqt_filters():
+        assert getattr(librosa.core.constantq, "__vqt_filter_fft") is not build
+        with cached_cqt_filters(): pass                      # nested blocks keep the outer one's cache
+        assert getattr(librosa.core.constantq, "__vqt_filter_fft") is not build
+    assert getattr(librosa.core.constantq, "__vqt_filter_fft") is build

@@ -1,5 +1,6 @@
 "Blender imports the BVH (every rig) and glTF files dms writes, and poses the 52 bones where dms put the joints (skipped without Blender)."
 import json, shutil, subprocess
+from pathlib import Path
 import numpy as np
 import pytest
 from dms.motion import Motion
@@ -8,6 +9,7 @@ from dms.procedural import procedural_clip
 from dms.skeleton import get_skeleton
 
 BLENDER = shutil.which("blender")
+NUMPY_DIR = str(Path(np.__file__).parent.parent)   # site-packages holding numpy, for a Blender Python without one
 needs_blender = pytest.mark.skipif(BLENDER is None, reason="Blender is not installed (Debian: apt-get install -y blender)")
 
 SCRIPT = '''
@@ -15,6 +17,8 @@ import builtins, bpy, sys, json
 _open = builtins.open   # Debian's Blender 3.4 importer opens files with mode "rU", which Python 3.11 removed
 builtins.open = lambda f, mode="r", *a, **k: _open(f, mode.replace("U", ""), *a, **k)
 jobs, dst = json.loads(sys.argv[sys.argv.index("--") + 1]), sys.argv[sys.argv.index("--") + 2]
+try: import numpy   # the glTF importer needs it; Debian's blender does not pull python3-numpy in
+except ImportError: sys.path.append(sys.argv[sys.argv.index("--") + 3])   # the test's own numpy (same Python 3.11)
 out = {}
 for src, scale in jobs:
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -40,7 +44,7 @@ def blender_read(tmp_path, jobs) -> dict:
     "Import each (file, scale) in one Blender run; bone count, fps, action range, bone heads (y up) at our frames 0, 15, 30."
     (tmp_path / "read.py").write_text(SCRIPT)
     r = subprocess.run([BLENDER, "-b", "--factory-startup", "--python", tmp_path / "read.py", "--",
-                        json.dumps([[str(f), s] for f, s in jobs]), tmp_path / "out.json"], capture_output=True, text=True, timeout=600)
+                        json.dumps([[str(f), s] for f, s in jobs]), tmp_path / "out.json", NUMPY_DIR], capture_output=True, text=True, timeout=600)
     assert (tmp_path / "out.json").exists(), r.stdout[-2000:] + r.stderr[-2000:]
     out = json.loads((tmp_path / "out.json").read_text())
     for v in out.values():   # Blender is z up: back to y up

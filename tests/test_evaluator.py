@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 from dms import evaluator as E
+from dms.core import pretrained_path
 from dms.text import tiny_text_encoder
 
 torch.set_num_threads(1)
@@ -83,7 +84,7 @@ def test_load_missing_folder(tmp_path):
 
 
 def test_bundled_evaluator_tells_kinds_apart():
-    if not (E.pretrained_dir() / "config.json").exists():
+    if not (pretrained_path("evaluator") / "config.json").exists():
         pytest.skip("no bundled evaluator weights in dms/pretrained/evaluator")
     from dms.procedural import procedural_clip
     from dms.representation import motion_features

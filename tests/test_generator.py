@@ -311,8 +311,8 @@ def test_old_generator_folder_loads_with_identity_stats(tmp_path):
 
 
 def test_bundled_generator_loads_and_runs():
-    from dms.generator_training import PRETRAINED_GENERATOR
-    m = load_generator(PRETRAINED_GENERATOR)
+    from dms.core import pretrained_path
+    m = load_generator(pretrained_path("generator"))
     # the bundled default was trained with audio statistics fitted on its training audio (not the identity)
     assert float(m.audio_std.min()) > 0 and not bool((m.audio_std == 1).all() and (m.audio_mean == 0).all())
     toks = torch.randint(0, m.cfg.codebook_sizes[0], (1, 8, 3))

@@ -79,9 +79,13 @@ def test_clean_feet_moves_only_the_legs_and_pins_planted_toes():
     assert np.abs(F[:, others] - P[:, others]).max() == 0
     assert F[:, sorted(legs), 1].min() >= -1e-6 and P[:, sorted(legs), 1].min() < -0.01
     c = foot_contacts(P, sk, 30); toes = [leg[3] for leg in leg_joints(sk)]
-    step = np.linalg.norm(np.diff(F[:, toes][..., [0, 2]], axis=0), axis=-1)[c[1:] & c[:-1]]
-    assert step.max() < 1e-6
     L = lambda X, a, b: np.linalg.norm(X[:, a] - X[:, b], axis=-1)
+    # a pin the straight leg cannot reach (the hips never move) leaves that leg at full stretch, toward the pin
+    full = np.stack([L(F, h, a) > L(P, h, k) + L(P, k, a) - 1e-4 for h, k, a, _ in leg_joints(sk)], 1)   # (t, 2)
+    both, held = c[1:] & c[:-1], ~(full[1:] | full[:-1])
+    step = lambda X: np.linalg.norm(np.diff(X[:, toes][..., [0, 2]], axis=0), axis=-1)          # (t-1, 2)
+    assert step(F)[both & held].max() < 1e-6 < step(P)[both & held].max()   # a planted toe in reach does not move
+    assert (both & ~held).sum() <= 0.1 * both.sum() and step(F)[both].max() < step(P)[both].max()
     for hip, knee, ankle, toe in leg_joints(sk):                            # bone lengths kept
         np.testing.assert_allclose(L(F, hip, knee), L(P, hip, knee), atol=1e-5)
         np.testing.assert_allclose(L(F, knee, ankle), L(P, knee, ankle), atol=1e-5)

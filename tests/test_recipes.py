@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from dms import recipes
-from dms.recipes import load_recipe, train_part, load_dataset, PARTS, CONFIGS_DIR
+from dms.recipes import load_recipe, train_part, load_dataset, TRAINABLE, CONFIGS_DIR
 from dms.cli import main
 
 torch.set_num_threads(1)
@@ -23,7 +23,7 @@ def test_shipped_recipes_load_and_paper_values():
     assert (tok["batch_size"], tok["window"], tok["lr"]) == (400, 120, 2e-4)
     assert (gen["batch_size"], gen["lr"], gen["warmup"], gen["steps"]) == (200, 3e-4, 8000, 110000)
     assert paper.part("generator").model["window"] * 4 == 120                    # 30 tokens = 120 frames
-    assert all(paper.part(p).preset == "paper" for p in PARTS) and paper.text_encoder == "t5-large"
+    assert all(paper.part(p).preset == "paper" for p in TRAINABLE) and paper.text_encoder == "t5-large"
 
 
 def test_bundled_recipe_is_the_only_description():
@@ -32,9 +32,9 @@ def test_bundled_recipe_is_the_only_description():
     assert "dms train all --config bundled" in sh
     assert "steps=" not in sh and "batch_size" not in sh and "lr=" not in sh
     raw = tomllib.loads((CONFIGS_DIR / "bundled.toml").read_text())
-    assert set(raw) >= set(PARTS)                                               # every part, in the one file
+    assert set(raw) >= set(TRAINABLE)                                               # every part, in the one file
     recipe = load_recipe("bundled")
-    for p in PARTS: assert recipe.part(p).train == raw[p]["train"] and recipe.part(p).preset == raw[p]["preset"]
+    for p in TRAINABLE: assert recipe.part(p).train == raw[p]["train"] and recipe.part(p).preset == raw[p]["preset"]
 
 
 @pytest.mark.parametrize("sets, message", [
@@ -45,7 +45,7 @@ def test_bundled_recipe_is_the_only_description():
 ])
 def test_bad_set_names_key_and_allowed(sets, message):
     with pytest.raises(ValueError, match=message.replace(".", r"\.").replace("(", r"\(")):
-        load_recipe("tiny", sets, parts=PARTS)
+        load_recipe("tiny", sets, parts=TRAINABLE)
 
 
 def test_bad_recipe_file_names_key(tmp_path):
@@ -149,11 +149,3 @@ def test_train_all_on_each_format_is_a_pipeline(tmp_path, capsys, fmt, n, evalua
         assert main(["evaluate", "--checkpoint", str(root), "--data", f"{fmt}:{data}", *body, "--repeats", "1",
                      "--max-texts", "8", "--steps", "2", "--quiet"]) == 0
         assert "FID" in capsys.readouterr().out
-
-
-def test_body_only_humanml3d_is_a_clear_error(tmp_path, capsys):
-    from dms.fixtures import write_fixture_dataset
-    data, _ = write_fixture_dataset("humanml3d", tmp_path / "h", n=3)
-    assert main(["train", "tokenizer", "--data", f"humanml3d:{data}", "--out", str(tmp_path / "m")]) == 2
-    err = capsys.readouterr().err
-    assert "t2m22" in err and err.count("\n") == 1 and not (tmp_path / "m" / "tokenizer").exists()

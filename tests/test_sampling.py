@@ -113,9 +113,9 @@ def test_inpainting_keeps_given_tokens_exactly(model, cond):
 def test_part_editing_leaves_other_parts_unchanged(model, cond, parts):
     ref = sample(model, 12, steps=4, seed=0, **cond)
     out = edit_parts(model, ref, parts, steps=4, seed=5, **cond)
-    others = [i for i, p in enumerate(S.STREAMS) if p not in parts]
+    others = [i for i, p in enumerate(S.PARTS) if p not in parts]
     assert torch.equal(out[..., others], ref[..., others])
-    edited = [S.STREAMS.index(p) for p in parts]
+    edited = [S.PARTS.index(p) for p in parts]
     assert not torch.equal(out[..., edited], ref[..., edited])
 
 
@@ -250,3 +250,84 @@ def test_iter_long_over_given_spans(model):
     assert torch.equal(sample_long(model, 30, spans=window_starts(30, 12, 4), **kw), sample_long(model, 30, **kw))
     pieces = list(iter_long(model, 30, spans=[(0, 8), (0, 15), (5, 17), (10, 22), (18, 30)], steps=2, batch_size=1))
     assert [(s, p.shape[1]) for s, p in pieces] == [(0, 8), (8, 7), (15, 2), (17, 5), (22, 8)]
+
+
+# ---- issue 16: the decoding settings in one SampleConfig, and the fast path gives the plain path's tokens ----
+from dms.generator import Context, gumbel_sample
+from dms.sampling import SampleConfig, sample_config, bf16_copy
+
+
+def _plain_sample(model, n, text, text_mask, audio, steps, guidance=6.0, temperature=0.4, seed=0, use_critic=True):
+    "The decoding loop written plainly (out-of-place noise, `gumbel_sample`, no shortcuts) for one prompt batch."
+    gen = torch.Generator().manual_seed(seed)
+    b, K, mask_id = text.shape[0], model.cfg.num_streams, model.cfg.mask_id
+    ctx_c = model.condition(n, b, text, text_mask, audio)
+    ctx = Context.cat([ctx_c, model.condition(n, b, None, None, None)])
+    x = torch.full((b, n, K), mask_id, dtype=torch.long)
+    n_free = torch.full((b, K), n)
+    for s in range(steps):
+        r = (s + 1) / steps
+        n_next = torch.floor(n_free * math.cos(math.pi / 2 * r)).long() if s < steps - 1 else torch.zeros_like(n_free)
+        c, u = model.run(torch.cat([x, x]), ctx)[0].float().chunk(2)
+        lg = (1 + guidance) * c - guidance * u
+        x_hat = torch.where(x == mask_id, gumbel_sample(lg, temperature * (1 - s / steps), gen), x)
+        if s == steps - 1 or int(n_next.sum()) == 0: return x_hat
+        if use_critic: score = model.run(x_hat, ctx_c)[1].float()
+        else:
+            logp = lg.log_softmax(-1).gather(-1, x_hat[..., None])[..., 0]
+            score = torch.where(x == mask_id, logp, torch.full_like(logp, float("inf")))
+        noise = -torch.log((-torch.log(torch.rand(score.shape, generator=gen).clamp(1e-10, 1.0))).clamp(min=1e-10))
+        score = score + (1 - r) * noise
+        x = torch.where(score.argsort(1).argsort(1) < n_next[:, None, :], mask_id, x_hat)
+    return x
+
+
+@pytest.mark.parametrize("use_critic", [True, False])
+@pytest.mark.parametrize("steps", [1, 5, 12])
+def test_fast_path_gives_the_plain_loops_tokens(model, cond, steps, use_critic):
+    with torch.inference_mode():
+        ref = _plain_sample(model, 10, cond["text"], cond["text_mask"], cond["audio"], steps, seed=7, use_critic=use_critic)
+    out = sample(model, 10, steps=steps, seed=7, use_critic=use_critic, **cond)
+    assert torch.equal(out, ref)
+
+
+def test_sample_config_equals_keywords_and_rejects_unknown_names(model, cond):
+    a = sample(model, 8, cfg=SampleConfig(steps=4, guidance=2.0, temperature=0.7), seed=1, **cond)
+    b = sample(model, 8, steps=4, guidance=2.0, temperature=0.7, seed=1, **cond)
+    c = sample(model, 8, cfg=SampleConfig(steps=9), steps=4, guidance=2.0, temperature=0.7, seed=1, **cond)  # keywords win
+    assert torch.equal(a, b) and torch.equal(a, c)
+    with pytest.raises(ValueError, match=r"unknown decoding setting\(s\) \['stepz'\]"): sample(model, 8, stepz=4, **cond)
+    for bad, msg in ((dict(steps=0), "steps must be"), (dict(steps=2.5), "steps must be"), (dict(temperature=-1.0), "temperature"),
+                     (dict(guidance=float("nan")), "guidance must be a finite"), (dict(top_k=0), "top_k"), (dict(top_p=0.0), "top_p")):
+        with pytest.raises(ValueError, match=msg): SampleConfig(**bad)
+    assert sample_config(SampleConfig(steps=12), steps=None, top_k=None).steps == 12
+    with pytest.raises(Exception): SampleConfig().steps = 3                          # frozen
+
+
+def test_sample_config_network_passes_match_the_loop(model, cond):
+    for sc in (SampleConfig(steps=12), SampleConfig(steps=12, use_critic=False), SampleConfig(steps=1)):
+        st = {}; sample(model, 10, cfg=sc, stats=st, **cond)
+        assert st["evals"] == sc.network_passes
+
+
+def test_bf16_copy_is_cached_and_follows_weight_changes(cond):
+    torch.manual_seed(1)
+    m = MotionGenerator(CFG).eval()
+    a = bf16_copy(m)
+    assert a is bf16_copy(m) and a.head_w.dtype == torch.bfloat16 and m.head_w.dtype == torch.float32
+    with torch.no_grad(): m.head_w.mul_(2.0)                                          # the weights change
+    b = bf16_copy(m)
+    assert b is not a and torch.equal(b.head_w, m.head_w.to(torch.bfloat16))
+    out = sample(m, 10, steps=4, bf16=True, **cond)
+    assert out.shape == (2, 10, 3) and (out[..., 0] < 32).all() and (out[..., 1:] < 16).all()
+
+
+def test_pipeline_takes_a_sample_config():
+    from dms.pipeline import tiny_random_pipeline
+    pipe = tiny_random_pipeline()
+    a = pipe(text="a person walks", seconds=2.0, cfg=SampleConfig(steps=3, guidance=2.0))
+    b = pipe(text="a person walks", seconds=2.0, steps=3, guidance=2.0)
+    c = pipe(text="a person walks", seconds=2.0, cfg=SampleConfig(steps=7, guidance=2.0), steps=3)   # keywords win
+    assert a.conditions["tokens"] == b.conditions["tokens"] == c.conditions["tokens"]
+    assert (a.conditions["steps"], a.conditions["guidance"]) == (3, 2.0)
+    with pytest.raises(ValueError, match="steps must be >= 1"): pipe(text="a person walks", seconds=2.0, steps=0)

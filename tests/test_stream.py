@@ -39,13 +39,14 @@ def test_stream_equals_offline_long_form(gen, chunks):
 def test_stream_windows_are_stream_spans_and_one_step_per_second(gen):
     aud = torch.randn(1, 300, 5)
     _, pieces = _run_stream(gen, aud, [30] * 10, lookahead_s=0.0, steps=2)     # 1 s chunks, no look-ahead
-    assert [p.shape[1] for _, p in pieces] == [8, 7, 8, 7, 8, 7, 8, 7, 8, 7]      # 7.5 tokens = 1 s per chunk
+    assert [p.shape[1] for _, p in pieces] == [7, 8] * 5                           # 7.5 tokens = 1 s per chunk
+    assert len(pieces) == 10 and len(_run_stream(gen, aud, [30], lookahead_s=0.0, steps=2)[1]) == 10
 
 
 def test_lookahead_delays_windows(gen):
     ts = TokenStream(gen, lookahead_s=1.0, steps=2)
-    assert ts.push(torch.randn(59, 5)) == []                 # window 1 ends at token 8 = frame 32, + 30 frames ahead
-    assert len(ts.push(torch.randn(3, 5))) == 1
+    assert ts.push(torch.randn(57, 5)) == []                 # window 1 ends at token 7 = frame 28, + 30 frames ahead
+    assert len(ts.push(torch.randn(1, 5))) == 1
 
 
 def test_stream_memory_is_bounded(gen):
@@ -78,7 +79,7 @@ def test_pipeline_stream_pieces_join(tmp_path):
     sr = 16000
     wave = synth_beat_track(seconds=6.0, sample_rate=sr)
     pieces = list(pipe.stream((wave[i:i + sr // 4] for i in range(0, len(wave), sr // 4)), sr, text="a person dances",
-                              steps=2, lookahead=0.5))
+                              steps=2, lookahead=0.5, decode_lag=2))
     assert sum(len(p) for p in pieces) == 180
     starts = [p.conditions["start_frame"] for p in pieces]
     assert starts == [0] + list(np.cumsum([len(p) for p in pieces[:-1]]))
@@ -100,3 +101,54 @@ def test_stream_with_changing_text_equals_offline(gen):
     assert torch.equal(torch.cat([p for _, p in pieces], 1), ref)
     fixed = sample_long(gen, n, text=ta, audio=aud, spans=stream_spans(n, 12), steps=2)
     assert not torch.equal(ref, fixed)                                            # the change of prompt is seen
+
+
+class _FrameSpectrum:
+    "A local audio feature for tests: |FFT| of the 512 samples around each frame (15360 Hz), so streamed = offline."
+    name, fps, dim = "frame-spectrum", 30.0, 35
+    def __call__(self, wave, sr):
+        hop = sr // 30
+        n = 1 + len(wave) * 30 // sr
+        w = np.pad(np.asarray(wave, np.float32), (hop // 2, hop))
+        return np.stack([np.abs(np.fft.rfft(w[i * hop:i * hop + hop]))[:35] for i in range(n)]).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def local_pipe():
+    from dms.pipeline import tiny_random_pipeline
+    pipe = tiny_random_pipeline(window=30)
+    pipe.audio_features = _FrameSpectrum()
+    return pipe
+
+
+def test_pipeline_stream_tokens_equal_offline(local_pipe):
+    "With features that look only +-1/60 s around a frame, DMS.stream's tokens equal offline long-form sampling."
+    sr, pipe = 15360, local_pipe
+    wave = np.random.default_rng(3).normal(0, 0.3, int(7.3 * sr)).astype(np.float32)
+    rng = np.random.default_rng(4)
+    cuts = np.unique(np.r_[0, rng.integers(1, len(wave), 12), len(wave)])
+    kw = dict(steps=2, seed=7, guidance=2.0, temperature=0.5)
+    pieces = list(pipe.stream((wave[a:b] for a, b in zip(cuts, cuts[1:])), sr, text="a person dances", lookahead=0.5, **kw))
+    got = torch.tensor([t for p in pieces for t in p.conditions["tokens"]])[None]
+    feats = torch.as_tensor(_FrameSpectrum()(wave, sr))[None]                      # the whole track at once
+    n = math.ceil(round(len(wave) / sr * 30) / 4)                                  # as DMS.stream counts tokens
+    txt, mask = pipe._text_context("a person dances")
+    ref = sample_long(pipe.generator, n, text=txt, text_mask=mask, audio=feats, spans=stream_spans(n, 30), batch_size=1, **kw)
+    assert got.shape == ref.shape and torch.equal(got, ref)
+
+
+def test_pipeline_stream_memory_is_flat(local_pipe):
+    "Five minutes of audio in 1 s chunks: memory held by the stream (NumPy, Python) stops growing after the first minute."
+    import tracemalloc
+    sr = 15360
+    chunk = np.random.default_rng(0).normal(0, 0.3, sr).astype(np.float32)
+    tracemalloc.start()
+    try:
+        used, n = [], 0
+        for n, _ in enumerate(local_pipe.stream((chunk for _ in range(300)), sr, steps=1, guidance=0.0, use_critic=False), 1):
+            if n % 30 == 0: used.append(tracemalloc.get_traced_memory()[0])   # pieces are dropped, as a player would
+    finally: tracemalloc.stop()
+    assert n >= 299 and len(used) >= 9
+    # under 2 kB a chunk from minute 1 to 5 (torch's transformer fast path keeps ~200 B a call); keeping the features
+    # (4 kB a second), the wave (60 kB a second) or the tokens of every window would exceed it
+    assert max(used[2:]) - used[1] < 240 * 2000, used

@@ -296,4 +296,64 @@ def test_scene_takes_its_figure_type_and_viewer_never_imports_webscene():
         assert all(isinstance(f, webscene.MeshFigure) for f in sc.figures)
     with viewer.Scene(walker("smplx52", 4), size=(64, 64)) as sc:
         assert all(isinstance(f, viewer.TubeFigure) for f in sc.figures)
-    with pytest.raises(ValueError, match="figure must be a class"): viewer.Scene(walker("smplx52", 4), figure="mesh")
+    with pytest.raises(ValueError, match="figure must be one of"): viewer.Scene(walker("smplx52", 4), figure="mesh")
+    with pytest.raises(ValueError, match="figure must be a class"): viewer.Scene(walker("smplx52", 4), figure=3)
+
+
+def gltf_skin(path) -> np.ndarray:
+    "Vertices (t, v, 3) of a .glb's first mesh by the glTF skinning rule: sum_i w_i G_(j_i) IBM_(j_i) v, read from the file."
+    import pygltflib as G
+    from dms.quaternion import quat_to_matrix
+    g = G.GLTF2().load(str(path)); blob = g.binary_blob()
+    def arr(i, n):
+        a = g.accessors[i]; v = g.bufferViews[a.bufferView]
+        dt = {G.FLOAT: np.float32, G.UNSIGNED_SHORT: np.uint16}[a.componentType]
+        return np.frombuffer(blob, dt, a.count * n, v.byteOffset).reshape(a.count, n)
+    prim, skin, anim = g.meshes[0].primitives[0], g.skins[0], g.animations[0]
+    V, J, W = arr(prim.attributes.POSITION, 3), arr(prim.attributes.JOINTS_0, 4), arr(prim.attributes.WEIGHTS_0, 4)
+    ibm = arr(skin.inverseBindMatrices, 16).reshape(-1, 4, 4).transpose(0, 2, 1)
+    T = g.accessors[anim.samplers[0].input].count
+    M = np.broadcast_to(np.eye(4, dtype=np.float32), (T, len(g.nodes), 4, 4)).copy()
+    for k, nd in enumerate(g.nodes): M[:, k, :3, 3] = nd.translation or 0
+    for ch in anim.channels:
+        rot = ch.target.path == "rotation"; out = arr(anim.samplers[ch.sampler].output, 4 if rot else 3)
+        if rot: M[:, ch.target.node, :3, :3] = quat_to_matrix(out[:, [3, 0, 1, 2]])
+        else: M[:, ch.target.node, :3, 3] = out
+    parent = {c: p for p, nd in enumerate(g.nodes) for c in (nd.children or [])}
+    for k in skin.joints:
+        if parent.get(k) in skin.joints: M[:, k] = M[:, parent[k]] @ M[:, k]
+    S = M[:, skin.joints] @ ibm                                                     # (t, j, 4, 4)
+    Vh = np.c_[V, np.ones(len(V), np.float32)]
+    return sum(W[:, i, None] * np.einsum("tvab,vb->tva", S[:, J[:, i]], Vh)[..., :3] for i in range(4))
+
+
+@pytest.fixture(scope="module")
+def wave():
+    from dms.procedural import procedural_clip
+    return procedural_clip("wave", seed=0, seconds=1.0).positions[:15]         # (15, 52, 3), fingers moving
+
+
+def test_mannequin_figure_draws_the_gltf_files_skin(tmp_path, wave):
+    "The viewer's mesh is the .glb's mesh, posed as a glTF viewer poses it (read back from the file)."
+    from dms.gltf import write_gltf
+    skin = gltf_skin(write_gltf(tmp_path / "w.glb", wave))                       # (15, v, 3)
+    with viewer.Scene(wave, size=(64, 64), figure="mannequin") as sc:
+        fig = sc.figures[0]
+        for f in (0, 7, 14):
+            sc.set_frame(f)
+            for used, pd in fig.polys:
+                np.testing.assert_allclose(np.asarray(pd.points), skin[f, used], atol=1e-4)
+
+
+def test_mannequin_in_png_video_and_show(tmp_path, wave):
+    import imageio.v2 as iio2, imageio.v3 as iio
+    from dms.motion import Motion
+    sticks = iio.imread(viewer.render_png(wave, tmp_path / "s.png", size=(160, 160)))
+    mesh = iio.imread(viewer.render_png(wave, tmp_path / "m.png", size=(160, 160), figure="mannequin"))
+    assert np.abs(mesh.astype(int) - sticks).mean() > 1                         # a body, not the sticks again
+    p = viewer.render_video(wave, tmp_path / "b.mp4", size=(160, 160), figure="both")
+    with iio2.get_reader(p) as r: assert r.count_frames() == len(wave)
+    img = Motion(wave).show(interactive=False, size=(160, 160), figure="mannequin")
+    assert np.abs(iio.imread(img.data).astype(int) - mesh).mean() < 1           # the same still as render_png
+    with pytest.raises(ValueError, match="needs a registered skeleton"):
+        viewer.Scene(wave[:, :4], skeleton=[-1, 0, 1, 2], figure="mannequin")

@@ -144,7 +144,9 @@ def test_bad_codes_and_configs():
 
 # ---- whole-body tokenizer ----
 import numpy as np
-from dms.vqvae import WholeBodyTokenizer, PartNormalizer, tokenizer_config, split_names, window_batches, clip_features, reconstruction_metrics
+from dms.vqvae import WholeBodyTokenizer, PartNormalizer, tokenizer_config
+from dms.data import split_names, window_batches, clip_features
+from dms.tokenizer_training import reconstruction_metrics
 
 def _features(t=40, seed=0):
     rng = np.random.default_rng(seed)

@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     import torch
     from dms.recipes import load_dataset, evaluate_pipeline
     from dms.representation import motion_features
-    from dms.vqvae import load_tokenizer, reconstruction_metrics
+    from dms.tokenizer_training import load_tokenizer, reconstruction_metrics
     from dms.global_motion import load_global, trajectory_metrics
     from dms.pipeline import DMS
     from dms.controls import run_controls

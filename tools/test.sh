@@ -9,6 +9,8 @@ need=()
 command -v chromium >/dev/null 2>&1 || need+=(chromium)
 [ -d /usr/share/assimp/models/BVH ] || need+=(assimp-testmodels)
 command -v blender >/dev/null 2>&1 || need+=(blender)
+# Debian's Blender runs its own Python, whose glTF importer needs numpy (python3-numpy)
+[ -d /usr/lib/python3/dist-packages/numpy ] || need+=(python3-numpy)
 if [ ${#need[@]} -gt 0 ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
   echo "installing ${need[*]} (apt)"; (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}") >/dev/null 2>&1 || echo "apt install failed: tests that need ${need[*]} will skip"
 fi

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Re-train the bundled tiny default into OUT (default: dms/pretrained) with its one recipe, dms/configs/bundled.toml.
-# About 5 + 5 + 15 + 10 minutes of one CPU core on an idle machine (much longer on a shared one).
+# Re-train the bundled small default into OUT (default: dms/pretrained) with its one recipe, dms/configs/bundled.toml.
+# Measured here (one thread per part): tokenizer ~24 min, global ~2, generator ~26, evaluator ~15 (about an hour).
 # Interrupted (Ctrl-C, SIGTERM)? Run it again: finished parts are skipped and the part in progress resumes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
