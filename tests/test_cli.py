@@ -6,17 +6,11 @@ import pytest
 import torch
 
 from dms.cli import main
-from dms.pipeline import tiny_random_pipeline, DMS
-from dms.text import default_text_encoder
+from dms.pipeline import DMS
 
 torch.set_num_threads(1)
 
-@pytest.fixture(scope="module")
-def ckpt(tmp_path_factory):
-    "A saved pipeline of untrained tiny parts, with the real MiniLM text encoder (so it loads by name)."
-    d = tmp_path_factory.mktemp("tiny_pipeline")
-    tiny_random_pipeline(text_encoder=default_text_encoder()).save_pretrained(d)
-    return d
+# the `ckpt` fixture (a saved tiny random pipeline) is in conftest.py
 
 def run(*argv):
     return main([str(a) for a in argv])

@@ -6,8 +6,6 @@ import pytest
 import torch
 
 from dms.cli import main
-from dms.pipeline import tiny_random_pipeline
-from dms.text import default_text_encoder
 from dms.motion import Motion
 from dms.skeleton import get_skeleton, forward_kinematics
 from dms.ik import fit_skeleton, rest_offsets, natural_rest
@@ -21,12 +19,7 @@ GEN = ["--text", "a person waves", "--seconds", 1, "--steps", 2, "--seed", 3, "-
 def run(*argv): return main([str(a) for a in argv])
 
 
-@pytest.fixture(scope="module")
-def ckpt(tmp_path_factory):
-    "A saved pipeline of untrained tiny parts, with the real MiniLM text encoder (so it loads by name)."
-    d = tmp_path_factory.mktemp("tiny_pipeline")
-    tiny_random_pipeline(text_encoder=default_text_encoder()).save_pretrained(d)
-    return d
+# the `ckpt` fixture (a saved tiny random pipeline) is in conftest.py
 
 
 @pytest.fixture(scope="module")
