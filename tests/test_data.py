@@ -94,7 +94,7 @@ def test_procedural_feet_do_not_slide():
 
 def test_walks_never_snap():
     # every pace: the pelvis moves at most about twice the pace's top speed between frames, the knees turn under
-    # 30 rad/s (0.1.0's cos^0.2 knee snapped ~1 rad in a frame and threw the pelvis back at 15-20 m/s each step)
+    # 30 rad/s (the cos^0.2 knee of a189e65 snapped ~1 rad in a frame and threw the pelvis back at 15-20 m/s each step)
     from dms.procedural import PACES
     for kind in ("walk", "walk_wave"):
         for seed, pace in enumerate(PACES):
