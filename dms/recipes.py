@@ -274,7 +274,7 @@ def _fit_tokenizer(clips, pr, tr, tmp, ckpt, resume, progress, **_):
     config = tokenizer_config(pr.preset, **BODY_ONLY, **pr.model) if body_only(clips) else pr.preset
     model = {} if body_only(clips) else pr.model
     return train_tokenizer(clips, config, out_dir=tmp, ckpt_dir=ckpt, resume=resume,
-                           progress=progress, **tr, **model)
+                           progress=progress, **tr, **model).metrics
 
 def _fit_global(clips, pr, tr, tmp, ckpt, resume, progress, tokenizer_dir=None, **_):
     from dms.global_motion import train_global
@@ -282,7 +282,7 @@ def _fit_global(clips, pr, tr, tmp, ckpt, resume, progress, tokenizer_dir=None, 
     # part of the time on the tokenizer's reconstructions, since that is what the predictor sees at inference
     tok = load_tokenizer(tokenizer_dir)                          # None: the bundled tokenizer
     return train_global(clips, pr.preset, out_dir=tmp, ckpt_dir=ckpt, resume=resume, progress=progress, tokenizer=tok,
-                        **tr, **pr.model)
+                        **tr, **pr.model).metrics
 
 # %% ../nbs/10b_recipes.ipynb #47f0763b
 def _fit_generator(clips, pr, tr, tmp, ckpt, resume, progress, recipe, tokenizer_dir, **_):
@@ -301,14 +301,15 @@ def _fit_generator(clips, pr, tr, tmp, ckpt, resume, progress, recipe, tokenizer
                             stride=stride)
     train, held = windows.split(val, seed=tr.get("seed", 0))
     res = train_generator(train, pr.preset, out_dir=tmp, ckpt_dir=ckpt, eval_dataset=held if len(held) else None,
-                          progress=progress, streams=tok.streams, **tr, **pr.model)
-    return {**{f"train_{k}": v for k, v in (res.get("train") or {}).items()},
-            **{f"heldout_{k}": v for k, v in (res.get("heldout") or {}).items()}, "steps": res.get("steps")}
+                          progress=progress, streams=tok.streams, **tr, **pr.model).metrics
+    return {**{f"train_{k}": v for k, v in (res["train"] or {}).items()},
+            **{f"heldout_{k}": v for k, v in (res["heldout"] or {}).items()}, "steps": res["steps"]}
 
 def _fit_evaluator(clips, pr, tr, tmp, ckpt, resume, progress, recipe, **_):
     from dms.evaluator import train_evaluator, evaluator_config
-    model, hist = train_evaluator(clips, evaluator_config(pr.preset, **pr.model), out_dir=tmp, progress=progress,
-                                  text_encoder=_text_encoder(recipe.text_encoder), **tr)
+    res = train_evaluator(clips, evaluator_config(pr.preset, **pr.model), out_dir=tmp, progress=progress,
+                          text_encoder=_text_encoder(recipe.text_encoder), **tr)
+    model, hist = res.model, res.history
     metrics = dict(steps=hist[-1].get("step", 0) if hist else 0, loss=hist.last("loss"),
                    data_version=model.cfg.data_version)
     with atomic_write(tmp / "metrics.json", "w") as f: json.dump(metrics, f, indent=1)
