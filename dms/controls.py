@@ -12,9 +12,9 @@ from .skeleton import FINGERS, get_skeleton
 from . import metrics as M
 
 # %% auto #0
-__all__ = ['PROMPTS', 'CONTROLS', 'heading', 'heading_change', 'root_speed', 'pelvis_rise', 'pelvis_drop', 'stillness',
-           'hand_raise', 'hand_travel', 'hand_span', 'tempo_error', 'Prompt', 'Control', 'measure_controls',
-           'reference_motions', 'ControlTable', 'generate_controls', 'run_controls']
+__all__ = ['PROMPTS', 'BLIND_PROMPTS', 'CONTROLS', 'heading', 'heading_change', 'root_speed', 'pelvis_rise', 'pelvis_drop',
+           'stillness', 'hand_raise', 'hand_travel', 'hand_span', 'tempo_error', 'Prompt', 'Control',
+           'measure_controls', 'reference_motions', 'ControlTable', 'generate_controls', 'run_controls']
 
 # %% ../nbs/08d_controls.ipynb #91c2972b
 def _pos(positions, name: str = "positions") -> np.ndarray:
@@ -111,6 +111,30 @@ PROMPTS = (
     Prompt("still", "a person stays completely motionless, standing"),
     Prompt("dance_90", "someone moves the whole body in time with the music", bpm=90.0),
     Prompt("dance_130", "someone moves the whole body in time with the music", bpm=130.0))
+
+# %% ../nbs/08d_controls.ipynb #797300ee
+# A second wording of every check, written in session 4 BEFORE the captions' vocabulary was widened, and never used
+# to choose data, training or decoding settings: the suite above had been seen (its failures guided that widening),
+# so these are the prompts on which following unseen text is measured without our own hindsight.
+BLIND_PROMPTS = (
+    Prompt("wave_left", "a man greets a friend, swinging his raised left hand from side to side"),
+    Prompt("wave_right", "the woman puts her right hand up and waves to the crowd"),
+    Prompt("point_left", "using the left index finger and arm, a person points to something in front"),
+    Prompt("point_right", "a person aims the right arm forward as if pointing at a target"),
+    Prompt("fist_left", "someone tightens the left hand into a fist"),
+    Prompt("fist_right", "the right hand closes firmly into a fist"),
+    Prompt("open_left", "a person shows an open left palm with fingers spread"),
+    Prompt("open_right", "the person opens up the right hand, stretching the fingers out"),
+    Prompt("turn_left", "a person makes a quarter turn counterclockwise, to the left"),
+    Prompt("turn_right", "the man swivels to his right while standing on the spot"),
+    Prompt("stroll", "a person takes a slow relaxed walk forward"),
+    Prompt("walk", "someone walks forward at a moderate speed"),
+    Prompt("jog", "the person breaks into a jog, moving forward quickly"),
+    Prompt("jump", "a person springs upward with both legs and lands"),
+    Prompt("squat", "someone sinks down into a squat and then stands again"),
+    Prompt("still", "the person doesn't move and just stands there"),
+    Prompt("dance_90", "a person dances energetically to the song", bpm=90.0),
+    Prompt("dance_130", "a person dances energetically to the song", bpm=130.0))
 
 # %% ../nbs/08d_controls.ipynb #b97b2370
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ __all__ = ['log', 'COLUMNS', 'wave_side', 'EvalCase', 'eval_cases', 'repeat_rng'
            'evaluate_pipe']
 
 # %% ../nbs/08c_harness.ipynb #992bbe0a
-_WAVE = re.compile(r"\bwav(?:e|es|ing)\b(?:\W+\w+){0,3}?\W+(left|right)\b|\b(left|right)\b(?:\W+\w+){0,2}?\W+(?:hand|arm)\b.*\bwav", re.I)
+_WAVE = re.compile(r"\bwav(?:e|es|ing)\b(?:\W+\w+){0,4}?\W+(left|right)\b|\b(left|right)\b(?:\W+\w+){0,2}?\W+(?:hand|arm)\b.*\bwav", re.I)
 
 def wave_side(caption: str) -> str | None:
     "'left'/'right' when `caption` asks to wave that hand ('waves the left hand', 'right hand waving'), else None."
@@ -197,6 +197,8 @@ def evaluate(generate_fn, dataset_split, evaluator, repeats: int = 20, name: str
         rng = repeat_rng(seed, r)
         drawn = draw_captions(cases, rng)                                   # one caption per clip, afresh
         order = rng.permutation(len(cases))                                 # this repetition's R-precision batches
+        if getattr(evaluator, "crops_real_motion", False):                  # Guo et al.'s: a fresh random crop of each real motion
+            real_emb = evaluator.embed_motion([f for f, _ in real], crop=rng)
         text_emb = np.stack([text_of[c.caption] for c in drawn])           # (n, d)
         # both rows draw the same Diversity pairs and batches, so a perfect copy scores exactly like the real row
         real_runs.append(motion_scores(text_emb, real_emb, real_emb, [p for _, p in real], drawn, rng=seed + r, order=order, **kw))

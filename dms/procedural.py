@@ -109,7 +109,8 @@ def _arm(p: Pose, side: str, forward=0.0, out=0.0, elbow=0.0, across=0.0):
     p.turn(e, "x", -np.asarray(elbow))
 
 # %% ../nbs/03b_procedural.ipynb #5651f715
-_SUBJECTS = ("a person", "someone", "a man", "a woman", "the person", "a figure")
+_SUBJECTS = ("a person", "someone", "a man", "a woman", "the person", "a figure", "somebody", "the man", "the woman",
+             "a guy", "an adult")
 _TIMES = {1: "once", 2: "twice", 3: "three times", 4: "four times"}
 _NUMBERS = {1: "one", 2: "two", 3: "three", 4: "four"}
 
@@ -124,14 +125,20 @@ def _phrase(rng, templates, k: int = 6, **slots) -> list:
 # running mostly raise the stride (the gait here keeps one foot on the floor, a "grounded run")
 PACES = {"stroll": (0.6, 0.85, 1.6), "walk": (1.1, 1.45, 1.9), "jog": (1.9, 2.3, 2.7), "run": (2.7, 3.2, 3.2)}
 _PACE_WORDS = {  # pace: (verbs, manners); the two combine into captions without repeating a word
-    "stroll": (("strolls", "ambles", "saunters", "walks slowly"), ("at a leisurely pace", "at a slow pace", "without hurry")),
-    "walk": (("walks", "strides", "is walking", "walks"), ("at a normal pace", "steadily", "at an even pace")),
-    "jog": (("jogs", "is jogging", "trots", "jogs"), ("at an easy pace", "at a gentle running pace", "easily")),
-    "run": (("runs", "sprints", "dashes", "is running"), ("fast", "quickly", "at full speed"))}
+    "stroll": (("strolls", "ambles", "saunters", "walks slowly", "meanders", "walks lazily", "slowly walks"),
+               ("at a leisurely pace", "at a slow pace", "without hurry", "at a relaxed pace", "unhurriedly", "in no hurry",
+                "at a casual pace")),
+    "walk": (("walks", "strides", "is walking", "walks", "walks normally", "goes walking", "marches", "takes steps"),
+             ("at a normal pace", "steadily", "at an even pace", "at a regular pace", "at an average speed", "at a usual pace",
+              "at a comfortable pace", "at a typical walking speed")),
+    "jog": (("jogs", "is jogging", "trots", "jogs", "runs lightly", "jogs along"),
+            ("at an easy pace", "at a gentle running pace", "easily", "at a jogging pace", "at a light running speed", "at a trot")),
+    "run": (("runs", "sprints", "dashes", "is running", "races", "runs fast"), ("fast", "quickly", "at full speed", "rapidly",
+                                                                             "at a sprint", "very fast"))}
 _GERUND = {"stroll": "strolling slowly", "walk": "walking", "jog": "jogging", "run": "running"}
 _WALK_TEMPLATES = ("{s} {v1}{turn}{extra}", "{s} {v1} forward {m1}{turn}{extra}", "{s} {v2} ahead{turn}{extra}",
                    "{s} {v2} {m2}{turn}{extra}", "moving forward {m1}, {s} {v3}{turn}{extra}", "{s} {v3} along{turn}{extra}",
-                   "{s} {v1} {m2}{turn}{extra}")
+                   "{s} {v1} {m2}{turn}{extra}", "{m1}, {s} {v2} forward{turn}{extra}", "{s} {v3} straight ahead {m2}{turn}{extra}")
 
 def _walk(t, rng, pace=None, speed=None, turn_deg=None, wave=None, _amp=None):
     if pace is None and speed is not None:  # the pace whose range is nearest the requested speed
@@ -173,7 +180,8 @@ def _walk(t, rng, pace=None, speed=None, turn_deg=None, wave=None, _amp=None):
 # %% ../nbs/03b_procedural.ipynb #ba6706b3
 _TURN_TEMPLATES = ("{s} turns {amount}", "{s} turns {amount} in place", "standing on the spot, {s} turns {short}",
                    "{s} steps in place while turning {amount}", "{s} rotates {amount}", "{s} pivots {amount}",
-                   "{s} faces {face} by turning", "{s} changes direction, turning {amount}")
+                   "{s} faces {face} by turning", "{s} changes direction, turning {amount}", "{s} turns to face {face}",
+                   "{s} makes a turn {amount}", "{s} turns the whole body {amount}", "{s} rotates the body {amount} while standing")
 
 def _turn(t, rng, turn_deg=None):
     turn_deg = float(rng.choice([90.0, -90.0, 90.0, -90.0, 180.0, -180.0]) if turn_deg is None else turn_deg)
@@ -204,7 +212,10 @@ def _wave_arm(p: Pose, t, rng, rate_hz: float = 1.8):
 
 _WAVE_TEMPLATES = ("{s} waves the {hand} hand", "{s} waves hello with their {hand} hand", "{s} raises the {hand} arm and waves",
                    "{s} greets someone by waving the {hand} hand", "with the {hand} hand, {s} waves", "{s} lifts the {hand} hand and waves it",
-                   "{s} waves goodbye using the {hand} hand", "the {hand} arm up, {s} waves", "{s} is waving with the {hand} hand")
+                   "{s} waves goodbye using the {hand} hand", "the {hand} arm up, {s} waves", "{s} is waving with the {hand} hand",
+                   "{s} waves the {hand} arm", "{s} raises the {hand} hand above the head and waves", "{s} holds the {hand} arm up high and waves",
+                   "{s} waves the {hand} hand in the air", "{s} puts the {hand} hand up and waves it", "{s} waves at someone with the {hand} arm raised",
+                   "{s} lifts the {hand} arm up and waves the hand")
 
 def _wave(t, rng, hand=None, rate_hz=None):
     hand = str(rng.choice(["left", "right"]) if hand is None else hand)
@@ -261,7 +272,8 @@ def _jump(t, rng, height=None, count=None, forward=None):
     where, up = ("forward", "forward") if forward else ("in place", "straight up")
     caps = _phrase(rng, ("{s} jumps {up} {n}", "{s} jumps {how} {where}", "{s} crouches and jumps {up} {n}", "{s} hops {n} with both feet",
                          "{s} does {count} jump{pl} {where}", "{s} leaps {up} {n}", "{s} jumps {count} times {where}",
-                         "bending the knees, {s} jumps {up} {n}"), k=7, up=up, n=n, how=how, where=where,
+                         "bending the knees, {s} jumps {up} {n}", "{s} jumps off the ground {n}", "{s} does a two-footed jump {where}",
+                         "{s} jumps into the air {n}", "{s} makes a jump {where} and lands"), k=7, up=up, n=n, how=how, where=where,
                    count=str(rng.choice([str(count), _NUMBERS[count]])), pl="s" if count > 1 else "")
     return dict(pose=p, flight=flight, glide=glide, captions=caps,
                 params=dict(height=height, count=count, forward=forward, air_time=float(air)))
@@ -280,7 +292,8 @@ def _squat(t, rng, depth=None, count=None):
     n, deep, pl = _TIMES[count], "deep " if depth > 0.7 else "", "s" if count > 1 else ""
     caps = _phrase(rng, ("{s} does {num} {deep}squat{pl}", "{s} squats down and stands up {n}", "{s} bends the knees into a {deep}squat and rises {n}",
                          "{s} squats {n} with arms stretched forward", "{s} performs {num} {deep}squat{pl}", "{s} lowers the hips and rises {n}",
-                         "{s} crouches down {n}, then stands", "arms forward, {s} squats {n}"), k=7, n=n, deep=deep, pl=pl,
+                         "{s} crouches down {n}, then stands", "arms forward, {s} squats {n}", "{s} drops into a {deep}squat {n}",
+                         "{s} goes down into a {deep}squat and back up {n}", "{s} bends down at the knees and stands back up {n}"), k=7, n=n, deep=deep, pl=pl,
                    num=str(rng.choice([str(count), _NUMBERS[count]])))
     return dict(pose=p, params=dict(depth=depth, count=count), captions=caps)
 
@@ -299,7 +312,9 @@ def _point(t, rng, hand=None, direction=None):
     caps = _phrase(rng, ("{s} points {where} with the {hand} hand", "{s} raises the {hand} arm and points {where}",
                          "{s} points {where} with the index finger of the {hand} hand", "using the {hand} hand, {s} points {where}",
                          "{s} extends the {hand} arm to point {where}", "with the {hand} hand, {s} points {where}",
-                         "{s} gestures {where} with the {hand} index finger", "{s} lifts the {hand} hand and points {where}"), k=7, hand=hand, where=where)
+                         "{s} gestures {where} with the {hand} index finger", "{s} lifts the {hand} hand and points {where}",
+                         "{s} points {where} using the {hand} arm", "{s} sticks out the {hand} arm and points {where}",
+                         "{s} indicates something {where} with the {hand} hand"), k=7, hand=hand, where=where)
     return dict(pose=p, params=dict(hand=hand, direction=direction), captions=caps, mirror=hand == "right")
 
 # %% ../nbs/03b_procedural.ipynb #5947fc2b
@@ -323,11 +338,13 @@ def _hand_gesture(t, rng, kind, hand=None, count=None):
     if kind == "fist":
         caps = ("{s} clenches {whose} into a fist {n}", "{s} makes a fist with {whose}", "{s} raises {whose} and squeezes {it} into a fist",
                 "{s} balls up {whose}", "{s} closes {whose} tightly {n}", "{s} clenches the fingers of {whose}", "with {whose}, {s} makes a fist {n}",
-                "{s} holds up {whose} and clenches {it}")
+                "{s} holds up {whose} and clenches {it}", "{s} grips {whose} closed", "{s} squeezes the fingers of {whose} together",
+                "{s} forms a fist with {whose}")
     else:
         caps = ("{s} opens {whose} wide {n}", "{s} spreads the fingers of {whose}", "{s} raises {whose} and opens the fingers",
                 "{s} shows an open palm with {whose}", "{s} stretches the fingers of {whose} apart {n}", "with {whose}, {s} opens the fingers wide",
-                "{s} holds up {whose} and spreads the fingers", "{s} opens up {whose} {n}")
+                "{s} holds up {whose} and spreads the fingers", "{s} opens up {whose} {n}", "{s} splays the fingers of {whose}",
+                "{s} unclenches {whose}", "{s} extends the fingers of {whose}")
     caps = _phrase(rng, caps, k=7, whose=whose, n=n, it=it)
     return dict(pose=p, params=dict(hand=hand, count=count), captions=caps, mirror=hand == "right")
 
@@ -367,7 +384,8 @@ def _dance(t, rng, bpm=None, style=None):
     how = {"bounce": "bouncing on the knees", "arms": "swinging the arms", "sway": "swaying the hips", "step": "stepping on the beat"}[style]
     caps = _phrase(rng, ("{s} dances to a {tempo} beat", "{s} dances in place to the music, {how}", "{s} grooves to a {tempo} song",
                          "{s} moves to the rhythm of the music, {how}", "{s} dances to the beat", "{how}, {s} dances to a {tempo} rhythm",
-                         "{s} is dancing to {tempo} music", "{s} follows the beat of the music"), k=7, tempo=tempo, how=how)
+                         "{s} is dancing to {tempo} music", "{s} follows the beat of the music", "{s} dances {how}",
+                         "{s} is dancing, {how}", "{s} dances along to a {tempo} tune", "{s} dances to the {tempo} music"), k=7, tempo=tempo, how=how)
     return dict(pose=p, stance=stance, params=dict(bpm=bpm, style=style, beat_offset=offset), captions=caps, audio_bpm=bpm)
 
 # %% ../nbs/03b_procedural.ipynb #47771e4b
@@ -375,7 +393,8 @@ def _still(t, rng):
     p = _stand(t, rng)                                       # only the breathing sway of the standing base
     caps = _phrase(rng, ("{s} stands still", "{s} stands in place", "{s} stands and waits", "{s} is standing quietly",
                          "{s} remains still", "{s} stays where they are, standing", "{s} stands without moving",
-                         "{s} waits, standing upright"), k=7)
+                         "{s} waits, standing upright", "{s} stays still", "{s} stands idle", "{s} stands calmly in one spot",
+                         "{s} keeps still while standing", "{s} holds still", "{s} does nothing, just standing"), k=7)
     return dict(pose=p, params={}, captions=caps)
 
 def _kick(t, rng, leg=None, height=None, count=None):

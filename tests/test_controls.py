@@ -21,14 +21,17 @@ def test_no_prompt_is_a_training_caption():
     from dms.data import bundled_clips
     seen |= {_norm(t) for c in bundled_clips(n_procedural=0, mocap=True) for t in c.captions}   # the real clips too
     assert len(seen) > 100                                     # the sample covers the phrasings
-    assert _norm("Someone waves hello with their LEFT hand.") in seen   # the check does see a training caption
-    clash = [p.text for p in C.PROMPTS if _norm(p.text) in seen]
+    known = procedural_clip("wave", seed=0).captions[0]
+    assert _norm(known.upper() + ".") in seen                  # the check does see a training caption, whatever its case
+    clash = [p.text for p in C.PROMPTS + C.BLIND_PROMPTS if _norm(p.text) in seen]
     assert clash == []
 
 
-def test_prompt_keys_cover_every_control():
-    keys = {p.key for p in C.PROMPTS}
-    assert len(keys) == len(C.PROMPTS)
+@pytest.mark.parametrize("prompts", ["PROMPTS", "BLIND_PROMPTS"])
+def test_prompt_keys_cover_every_control(prompts):
+    prompts = getattr(C, prompts)
+    keys = {p.key for p in prompts}
+    assert len(keys) == len(prompts)
     assert {k for c in C.CONTROLS for k in c.needs} <= keys
 
 

@@ -22,8 +22,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=24, help="decoding steps")
     ap.add_argument("--clean-feet", action="store_true", help="evaluate motion post-processed by clean feet")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
-    ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "controls", "evaluate"],
-                    choices=["tokenizer", "global", "controls", "evaluate"], help="which sections to make (default all)")
+    ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "controls", "blind", "evaluate"],
+                    choices=["tokenizer", "global", "controls", "blind", "evaluate"],
+                    help="which sections to make (default all; 'blind' is the suite's second wording, dms.controls.BLIND_PROMPTS)")
     a = ap.parse_args(argv)
     import torch
     from dms.recipes import load_dataset, evaluate_pipeline
@@ -31,7 +32,7 @@ def main(argv=None) -> int:
     from dms.tokenizer_training import load_tokenizer, reconstruction_metrics
     from dms.global_motion import load_global, trajectory_metrics
     from dms.pipeline import DMS
-    from dms.controls import run_controls
+    from dms.controls import run_controls, BLIND_PROMPTS
     torch.set_num_threads(1)
     ck, t0, out = Path(a.checkpoint), time.time(), []
     test = load_dataset(a.data, "test")
@@ -56,6 +57,11 @@ def main(argv=None) -> int:
         ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps)
         out.append(f"## Control suite: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of {len(ct.rows)})\n\n"
                    + ct.to_markdown() + "\n")
+        print(out[-1], flush=True)
+    if "blind" in a.sections:
+        ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps, prompts=BLIND_PROMPTS)
+        out.append(f"## Control suite, blind wording: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
+                   f"{len(ct.rows)})\n\n" + ct.to_markdown() + "\n")
         print(out[-1], flush=True)
     if "evaluate" in a.sections:
         table = evaluate_pipeline(ck, data=a.data, repeats=a.repeats, steps=a.steps, evaluator_dir=a.evaluator, progress=False,
