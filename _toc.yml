@@ -20,6 +20,7 @@ parts:
   - caption: Data
     chapters:
       - file: nbs/03_data
+      - file: nbs/03_0_windows
       - file: nbs/03a_deepmimic
       - file: nbs/03b_procedural
       - file: nbs/03c0_dataset_records

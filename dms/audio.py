@@ -19,8 +19,9 @@ _log = get_logger("audio")
 FPS = 30.0  # the motion frame rate every feature is delivered at
 
 # %% auto #0
-__all__ = ['FPS', 'load_audio', 'prepare_wave', 'beat_times', 'click_track', 'synth_beat_track', 'natural_frames', 'fit_frames',
-           'AudioFeatures', 'LibrosaFeatures', 'cached_cqt_filters', 'resample_frames', 'EncodecFeatures',
+__all__ = ['FPS', 'AUDIO_CACHE_VERSION', 'load_audio', 'prepare_wave', 'beat_times', 'click_track', 'synth_beat_track',
+           'natural_frames', 'fit_frames', 'AudioFeatures', 'LibrosaFeatures', 'cached_cqt_filters', 'track_beats',
+           'audio_cache_dir', 'audio_cache_key', 'cached_features_with_mask', 'resample_frames', 'EncodecFeatures',
            'load_encodec', 'tiny_encodec', 'load_clap', 'ClapFeatures', 'tiny_clap', 'get_audio_features',
            'fit_audio_stats']
 
@@ -233,12 +234,109 @@ def _librosa_features(self, wave, sample_rate):
     mfcc = librosa.feature.mfcc(S=S, n_mfcc=self.n_mfcc).T                                 # (t, 20)
     chroma = librosa.feature.chroma_cens(y=y, sr=sr, hop_length=hop, n_chroma=self.n_chroma).T  # (t, 12)
     peaks = librosa.onset.onset_detect(onset_envelope=env, sr=sr, hop_length=hop)
-    _, beats = librosa.beat.beat_track(onset_envelope=env, sr=sr, hop_length=hop, start_bpm=self.start_bpm,
-                                       tightness=self.tightness)
+    beats = track_beats(env, sr, hop, self.start_bpm, self.tightness)   # = librosa.beat.beat_track, without importing it
     t = natural_frames(len(y), sr)
     onehot = np.zeros((t, 2), np.float32); onehot[peaks[peaks < t], 0] = 1; onehot[beats[beats < t], 1] = 1
     feats = [env[:, None], mfcc, chroma]
     return np.concatenate([fit_frames(f.astype(np.float32), t)[0] for f in feats] + [onehot], 1)  # (t, 35)
+
+# %% ../nbs/04a_audio.ipynb #a8425780
+def track_beats(env: np.ndarray, sr: int, hop_length: int, start_bpm: float = 120.0, tightness: float = 100.0) -> np.ndarray:
+    "Beat frames of an onset envelope (t,): `librosa.beat.beat_track(onset_envelope=env, ...)`, the same numbers, without its numba kernels."
+    import math, librosa
+    from librosa.util import localmax, tiny
+    if not env.any(): return np.array([], dtype=int)
+    bpm = np.atleast_1d(librosa.feature.tempo(onset_envelope=env, sr=sr, hop_length=hop_length, start_bpm=start_bpm))
+    fpb = float(np.round(float(sr) / hop_length * 60.0 / bpm)[0])          # frames per beat
+    onset = (env / (env.std(ddof=1, axis=-1, keepdims=True) + tiny(env))).astype(np.float64).tolist()
+    n, r = len(onset), int(fpb)
+    # local score: librosa's same-mode convolution with a Gaussian of +-fpb frames, summed in its order
+    window = np.exp(-0.5 * (np.arange(-fpb, fpb + 1) * 32.0 / fpb) ** 2).tolist()
+    K = len(window); local = [0.0] * n
+    for i in range(n):
+        s = 0.0
+        for k in range(max(0, i + K // 2 - n + 1), min(i + K // 2, K)): s += window[k] * onset[i + K // 2 - k]
+        local[i] = s
+    # dynamic programme: the best predecessor 1/2 to 2 beats back, penalised by the log-tempo deviation
+    thresh, first, log_fpb = 0.01 * max(local), True, math.log(fpb)
+    cum, back = [0.0] * n, [-1] * n
+    lo_off, hi_off = int(np.round(fpb / 2)), int(2 * fpb) + 1
+    for i in range(n):
+        best, loc_best = -math.inf, -1
+        for loc in range(i - lo_off, i - hi_off, -1):
+            if loc < 0: break
+            score = cum[loc] - float(np.float32(tightness)) * (math.log(i - loc) - log_fpb) ** 2
+            if score > best: best, loc_best = score, loc
+        cum[i] = local[i] + best if loc_best >= 0 else local[i]
+        if first and local[i] < thresh: back[i] = -1
+        else: back[i], first = loc_best, False
+    # the last beat: the last local maximum of the cumulative score above half their median; then backtrack
+    cum_a, local_a = np.array(cum), np.array(local)
+    peak = localmax(cum_a, axis=-1)
+    threshold = 0.5 * float(np.ma.getdata(np.ma.median(np.ma.masked_array(cum_a, mask=~peak))))
+    tail = next((j for j in range(n - 1, -1, -1) if peak[j] and cum_a[j] >= threshold), n - 1)
+    beats = np.zeros(n, bool); j = tail
+    while j >= 0: beats[j] = True; j = back[j]
+    # trim weak leading and trailing beats (librosa's trim=True)
+    smooth = np.convolve(local_a[beats], np.hanning(5))[2: n + 2]
+    cut = 0.5 * float((smooth ** 2).mean()) ** 0.5
+    j = 0
+    while j < n and local_a[j] <= cut: beats[j] = False; j += 1
+    j = n - 1
+    while j >= 0 and local_a[j] <= cut: beats[j] = False; j -= 1
+    return np.flatnonzero(beats)
+
+# %% ../nbs/04a_audio.ipynb #708f1e42
+AUDIO_CACHE_VERSION = "dms-audio/1"   # part of every key: bump it when the stored arrays change meaning
+
+def audio_cache_dir(cache=None) -> Path | None:
+    "The audio-feature cache folder: `cache`, else `$DMS_CACHE/audio`, else `~/.cache/dms/audio`; None for `cache=False`."
+    if cache is False: return None
+    if cache is None:
+        base = os.environ.get("DMS_CACHE")
+        cache = Path(base) / "audio" if base else Path.home() / ".cache" / "dms" / "audio"
+    return Path(cache)
+
+def _code_version(module: str) -> str:
+    "The source of `module` and the versions of the libraries behind the features (read without importing them)."
+    import sys
+    from importlib.metadata import version, PackageNotFoundError
+    def v(pkg):
+        try: return version(pkg)
+        except PackageNotFoundError: return None
+    src = getattr(sys.modules.get(module), "__file__", None)
+    code = hashlib.blake2b(Path(src).read_bytes(), digest_size=8).hexdigest() if src else module
+    return json.dumps([code, v("librosa"), v("numpy"), v("soxr")])
+
+def audio_cache_key(features: AudioFeatures, wave: np.ndarray, sample_rate: int, num_frames: int, **extra) -> str | None:
+    "Content key of `features` of `wave` at `sample_rate` over `num_frames` frames (+ `extra` settings); None without `settings`."
+    settings = getattr(features, "settings", None)
+    if settings is None or type(features).settings is AudioFeatures.settings: return None   # no real settings to key on
+    w = np.ascontiguousarray(wave, np.float32)
+    h = hashlib.blake2b(json.dumps([AUDIO_CACHE_VERSION, settings(), int(sample_rate), int(num_frames), extra,
+                                    _code_version(type(features).__module__)], sort_keys=True, default=str).encode(), digest_size=16)
+    h.update(f"{w.shape}".encode()); h.update(w.data)
+    return h.hexdigest()
+
+# %% ../nbs/04a_audio.ipynb #7d03f89c
+def cached_features_with_mask(features: AudioFeatures, wave, sample_rate: int, num_frames: int, folder=None, compute=None,
+                              **extra) -> tuple[np.ndarray, np.ndarray]:
+    "`compute()` (default `features.features_with_mask`) -> (features (t, d), valid (t,)), kept in `folder` (None: no cache) by `audio_cache_key`."
+    compute = compute or (lambda: features.features_with_mask(wave, sample_rate, num_frames))
+    key = None if folder is None else audio_cache_key(features, wave, sample_rate, num_frames, **extra)
+    if key is None: return compute()
+    path = Path(folder) / f"{features.name}-{key}.npy"
+    if path.is_file():
+        try:
+            fv = np.load(path, allow_pickle=False)                        # (t, d + 1): features, valid
+            return fv[:, :-1].astype(np.float32), fv[:, -1] > 0.5
+        except (ValueError, OSError, EOFError): _log.warning("audio cache file %s is unreadable; recomputing", path)
+    feats, valid = compute()
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        with atomic_write(path) as f: np.save(f, np.concatenate([feats, valid[:, None].astype(np.float32)], 1), allow_pickle=False)
+    except OSError as e: _log.warning("cannot write the audio cache %s (%s); continuing without it", path, e)
+    return feats, valid
 
 # %% ../nbs/04a_audio.ipynb #6c167921
 def resample_frames(x: np.ndarray, src_fps: float, num_frames: int, dst_fps: float = FPS,

@@ -110,7 +110,7 @@ def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32
 # %% ../nbs/07a_bench.ipynb #d8f19930
 def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24, repeats: int = 3,
                    guidance: float = 6.0, use_critic: bool = True, bf16: bool = False, window: int = 0,
-                   text_len: int = 16, seed: int = 0, ar: bool = True, clock: str = "wall") -> dict:
+                   text_len: int = 16, seed: int = 0, ar: bool = True, clock: str = "wall", compile: bool = False) -> dict:
     "Time the masked sampler and the AR baseline (`clock` 'wall' or 'cpu'); returns the JSON-able result dict."
     from dms.sampling import sample_long
     if clock not in CLOCKS: raise ValueError(f"clock must be one of {list(CLOCKS)}, got {clock!r}")
@@ -121,12 +121,15 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     n = max(1, math.ceil(seconds * 30 / cfg.downsample))
     text, mask = torch.randn(1, text_len, cfg.text_dim), torch.ones(1, text_len, dtype=torch.bool)
     audio = torch.randn(1, n * cfg.downsample, cfg.audio_dim)
-    kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=guidance, use_critic=use_critic, seed=seed)
+    kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=guidance, use_critic=use_critic, seed=seed,
+              compile=compile)
     run = (lambda st=None: sample_long(model, n, window=window, stats=st, **kw)) if window else \
           (lambda st=None: sample(model, n, stats=st, **kw))
-    st = {}; run(st)                                                     # warm-up, counts evaluations
+    st, t0 = {}, CLOCKS[clock](); run(st)                                # warm-up (and compiling), counts evaluations
+    first_ms = (CLOCKS[clock]() - t0) * 1e3
     mlm_ms = _median_ms(run, repeats, clock)
-    with count_flops() as fl: run()
+    with count_flops() as fl:                                            # FLOPs of the eager passes (the same work)
+        (sample_long(model, n, window=window, **{**kw, 'compile': False}) if window else sample(model, n, **{**kw, 'compile': False}))
     res = dict(config=config, seconds=seconds, steps=steps, mlm_ms=round(mlm_ms, 2), mlm_evals=st["evals"])
     if ar:
         base = ARBaseline(cfg).eval(); ast = {}                          # float32 (its steps are memory-bound)
@@ -142,7 +145,7 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     gf = fl["flops"] / (mlm_ms * 1e-3) / 1e9
     res.update(mlm_gflops=round(gf, 2), matmul_gflops=round(mm, 2), efficiency=round(gf / mm, 2),
                params=model.num_params(), threads=torch.get_num_threads(), bf16=bf16, window=window or None,
-               clock=clock, load_avg=round(os.getloadavg()[0], 2))
+               clock=clock, load_avg=round(os.getloadavg()[0], 2), compile=compile, first_ms=round(first_ms, 1))
     return res
 
 # %% ../nbs/07a_bench.ipynb #2eef9183
@@ -247,10 +250,12 @@ def _add_sampling(sub):
     p.add_argument("--window", type=int, default=0, help="long-form windows of this many tokens (0: one window)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--no-ar", action="store_true", help="skip the autoregressive baseline")
+    p.add_argument("--compile", action="store_true",
+                   help="SampleConfig(compile=True): torch.compile the passes (first_ms in the JSON includes compiling)")
     p.add_argument("--clock", default="wall", choices=list(CLOCKS),
                    help="wall time, or this process's CPU time (steadier on a shared machine; use with --threads 1)")
     p.set_defaults(func=lambda a: bench_sampling(a.config, a.seconds, a.steps, a.repeats, a.guidance, not a.no_critic,
-                                                 a.bf16, a.window, ar=not a.no_ar, clock=a.clock))
+                                                 a.bf16, a.window, ar=not a.no_ar, clock=a.clock, compile=a.compile))
 
 def _pipeline_options(p):
     "Options shared by the benchmarks that run a whole pipeline (longform, stream)."

@@ -15,15 +15,17 @@ from .core import get_logger
 from .record import NUM_JOINTS, Record, Clip, mirror_clip
 from .rest_pose import FINGER_ORDER, HAND_POSES, body_rest_offsets, finger_rotations
 from .bundled import bundled_clips
+from .windows import WindowDataset   # the one window dataset, in a low module of its own
 _all_ = ["NUM_JOINTS", "Record", "Clip", "mirror_clip", "FINGER_ORDER", "HAND_POSES", "body_rest_offsets",
-         "finger_rotations", "bundled_clips"]
+         "finger_rotations", "bundled_clips", "WindowDataset"]
 log = get_logger("data")
 
 # %% auto #0
-__all__ = ['log', 'FEATURES_VERSION', 'feature_cache_dir', 'cache_key', 'cached_array', 'MotionDataset', 'record_features',
-           'featurize', 'WindowDataset', 'clip_features', 'split_names', 'window_batches', 'NUM_JOINTS', 'Record',
+__all__ = ['log', 'FEATURES_VERSION', 'STATS_FRAMES', 'SHARD_CONTENT', 'feature_cache_dir', 'cache_key', 'cached_array',
+           'MotionDataset', 'record_features', 'featurize', 'stats_sample', 'clip_features', 'split_names',
+           'window_batches', 'is_motion_shards', 'write_motion_shards', 'ShardMotionDataset', 'NUM_JOINTS', 'Record',
            'Clip', 'mirror_clip', 'FINGER_ORDER', 'HAND_POSES', 'body_rest_offsets', 'finger_rotations',
-           'bundled_clips']
+           'bundled_clips', 'WindowDataset']
 
 # %% ../nbs/03_data.ipynb #5b52147a
 FEATURES_VERSION = "dms-features/1"   # part of every cache key; bump it when the stored arrays change meaning
@@ -91,12 +93,18 @@ class MotionDataset:
         self._feats, self._audio, self._audio_valid = {}, {}, {}
 
     def __len__(self): return len(self.clips)
+    # what a window needs of clip `i`; a memory-mapped dataset (`ShardMotionDataset`) answers them from its index
+    def name(self, i: int) -> str: return self.clips[i].name
+    def captions(self, i: int) -> list: return list(self.clips[i].captions)
+    def words(self, i: int) -> list: return list(getattr(self.clips[i], "words", None) or [])
+    def frames(self, i: int) -> int: return self.clips[i].num_frames - 1   # feature frames (one less than positions)
+    def params(self, i: int) -> dict: return self.clips[i].params
     @property
     def dim(self) -> int: return self.layout.dim
     @property
     def audio_dim(self) -> int: return 0 if self.audio_features is None else int(self.audio_features.dim)
     @property
-    def names(self) -> list: return [c.name for c in self.clips]
+    def names(self) -> list: return [self.name(i) for i in range(len(self))]
     def subset(self, indices) -> "MotionDataset":
         "The clips at `indices`, sharing this dataset's settings and the features computed so far."
         out = MotionDataset.__new__(MotionDataset); out.__dict__.update(self.__dict__)
@@ -158,9 +166,8 @@ def audio_valid(self: MotionDataset, i: int) -> np.ndarray | None:
 @patch
 def __getitem__(self: MotionDataset, i: int) -> dict:
     a, has = self.audio(i)
-    c = self.clips[i]
     return dict(features=self.features(i), audio=a, has_audio=has, audio_valid=self.audio_valid(i),
-                captions=list(c.captions), name=c.name, params=c.params)
+                captions=self.captions(i), name=self.name(i), params=self.params(i))
 
 def featurize(records, codes: str = "gpvc", skeleton: str = "smplx52", cache=None, audio_features=None) -> MotionDataset:
     "The one featurize step: a `MotionDataset` of `records` with every clip's features computed (or read from the cache)."
@@ -171,6 +178,20 @@ def featurize(records, codes: str = "gpvc", skeleton: str = "smplx52", cache=Non
     return ds
 
 # %% ../nbs/03_data.ipynb #e6c5a997
+STATS_FRAMES = 100_000   # normalizer statistics read at most this many frames of a dataset (about 55 min at 30 fps)
+
+def stats_sample(features: list, max_frames: int | None = None) -> list:
+    "`features` itself when its clips hold at most `max_frames` frames in all, else every k-th frame of the dataset (copies)."
+    max_frames = STATS_FRAMES if max_frames is None else int(max_frames)
+    total = sum(len(f) for f in features)
+    if total <= max_frames: return list(features)   # small datasets: exactly the statistics of every frame
+    step, out, start = -(-total // max_frames), [], 0
+    for f in features:   # frames step apart across clip boundaries, so a million short clips still give ~max_frames
+        o = (-start) % step
+        if o < len(f): out.append(np.array(f[o::step]))
+        start += len(f)
+    return out
+
 @patch
 def all_features(self: MotionDataset) -> list:
     "Every clip's features, a list of (T_i - 1, D) arrays (for `Normalizer.fit`)."
@@ -180,46 +201,9 @@ def all_features(self: MotionDataset) -> list:
 def fit_normalizer(self: MotionDataset, **kwargs):
     "A `dms.representation.Normalizer` fitted on all clips (the caller decides where to save it)."
     from dms.representation import Normalizer
-    return Normalizer.fit(self.all_features(), self.codes, self.skeleton, **kwargs)
+    return Normalizer.fit(stats_sample(self.all_features()), self.codes, self.skeleton, **kwargs)
 
-# %% ../nbs/03_data.ipynb #cb168e9b
-class WindowDataset(torch.utils.data.Dataset):
-    "Fixed-length windows of a `MotionDataset`: dict(features (t, D), audio (t, da), has_audio, text, length, mask, ...)."
-    def __init__(self, data: MotionDataset, length: int = 120, stride: int | None = None, pad: bool = True,
-                 seed: int = 0, normalizer=None):
-        if not isinstance(length, (int, np.integer)) or length < 1: raise ValueError(f"length must be a positive int, got {length!r}")
-        stride = length // 2 if stride is None else stride
-        if not isinstance(stride, (int, np.integer)) or stride < 1: raise ValueError(f"stride must be a positive int, got {stride!r}")
-        self.data, self.length, self.stride, self.seed, self.epoch, self.normalizer = data, int(length), int(stride), seed, 0, normalizer
-        self.index = []  # (clip, start, valid frames)
-        for i, c in enumerate(data.clips):
-            n = c.num_frames - 1
-            if n >= length:
-                starts = list(range(0, n - length + 1, stride))
-                if starts[-1] != n - length: starts.append(n - length)
-                self.index += [(i, s, self.length) for s in starts]
-            elif pad: self.index.append((i, 0, n))
-        if not self.index: raise ValueError(f"no clip has {length} feature frames and pad=False: no windows")
-
-    def __len__(self): return len(self.index)
-    def set_epoch(self, epoch: int): self.epoch = int(epoch)
-    def __repr__(self): return f"WindowDataset({len(self)} windows of {self.length} frames, stride {self.stride}, from {self.data})"
-
-# %% ../nbs/03_data.ipynb #54ebbe80
-@patch
-def __getitem__(self: WindowDataset, k: int) -> dict:
-    if not 0 <= k < len(self): raise IndexError(f"window index {k} out of range for {len(self)} windows")
-    i, s, n = self.index[k]
-    f, (a, has) = self.data.features(i)[s:s + n], self.data.audio(i)
-    if self.normalizer is not None: f = self.normalizer.normalize(f)
-    feats = np.zeros((self.length, self.data.dim), np.float32); feats[:n] = f              # (t, d)
-    audio = np.zeros((self.length, self.data.audio_dim), np.float32); audio[:n] = a[s:s + n]  # (t, da)
-    caps = self.data.clips[i].captions
-    text = caps[int(np.random.default_rng([self.seed, self.epoch, k]).integers(len(caps)))]
-    return dict(features=torch.from_numpy(feats), audio=torch.from_numpy(audio), has_audio=bool(has), text=text,
-                length=int(n), mask=torch.arange(self.length) < n, name=self.data.clips[i].name, start=int(s))
-
-
+# %% ../nbs/03_data.ipynb #d52fe92e
 @patch
 def windows(self: MotionDataset, length: int = 120, stride: int | None = None, pad: bool = True, seed: int = 0, normalizer=None) -> WindowDataset:
     "Fixed-length windows of this dataset (see `WindowDataset`)."
@@ -243,6 +227,8 @@ def clip_features(dataset, codes: str = "gpvc", skeleton: str = "smplx52", cache
     "Records (`record_features`, cached), a `MotionDataset` or raw feature arrays (T, D) -> (float32 features, names)."
     from dms.representation import FeatureLayout
     if isinstance(dataset, MotionDataset):
+        if (dataset.codes, dataset.skeleton) != (codes, skeleton) and hasattr(dataset, "with_codes"):
+            dataset = dataset.with_codes(codes, skeleton)      # shards: computed from the stored positions per read
         if (dataset.codes, dataset.skeleton) != (codes, skeleton):
             raise ValueError(f"dataset holds {dataset.codes!r} features on {dataset.skeleton!r}; expected {codes!r} on {skeleton!r}")
         return [dataset.features(i) for i in range(len(dataset))], dataset.names
@@ -286,3 +272,113 @@ def random_batches(self: WindowDataset, batch_size: int, batches_per_epoch: int 
     feats = [self.data.features(i) for i in range(len(self.data))]
     if self.normalizer is not None: feats = [self.normalizer.normalize(f) for f in feats]
     return window_batches(feats, self.length, batch_size, batches_per_epoch, seed)
+
+# %% ../nbs/03_data.ipynb #71da7f74
+SHARD_CONTENT = "dms-motion/1"   # the index.json meta of a folder written by `write_motion_shards`
+
+def is_motion_shards(root) -> bool:
+    "Whether `root` is a shard folder written by `write_motion_shards` (features stored, not only positions)."
+    p = Path(root) / "index.json"
+    return p.is_file() and json.loads(p.read_text()).get("meta", {}).get("content") == SHARD_CONTENT
+
+def _audio_rows(ds: MotionDataset, i: int) -> np.ndarray:
+    "(T-1, audio_dim + 2) float32 of clip `i`: audio features, valid frame, has-audio flag."
+    a, has = ds.audio(i); v = ds.audio_valid(i)
+    v = np.zeros(len(a), np.float32) if v is None else np.asarray(v, np.float32)
+    return np.concatenate([a, v[:, None], np.full((len(a), 1), float(has), np.float32)], 1)
+
+def write_motion_shards(records, root, codes: str = "gpvc", skeleton: str = "smplx52", audio_features="default",
+                        cache=None, overwrite: bool = False, progress: bool = False, shard_mb: float = 512) -> "ShardMotionDataset":
+    "Featurize `records` (or a `MotionDataset`) once into memory-mapped shards at `root`: positions, features, audio."
+    from tqdm import tqdm
+    from dms.shards import ShardWriter
+    ds = records if isinstance(records, MotionDataset) else MotionDataset(records, codes, audio_features, skeleton, cache)
+    settings = getattr(ds.audio_features, "settings", None)
+    meta = dict(content=SHARD_CONTENT, codes=ds.codes, skeleton=ds.skeleton, fps=ds.fps, audio_dim=ds.audio_dim,
+                audio=settings() if settings else None)
+    with ShardWriter(root, shard_mb=shard_mb, overwrite=overwrite, meta=meta) as w:
+        for i in tqdm(range(len(ds)), disable=not progress, desc="shards"):
+            c = ds.clips[i]
+            arrays = dict(positions=np.asarray(c.positions, np.float32), features=ds.features(i))
+            if ds.audio_dim: arrays["audio"] = _audio_rows(ds, i)
+            w.add(arrays, captions=c.captions, name=c.name)
+            for d in (ds._feats, ds._audio, ds._audio_valid): d.pop(i, None)   # written once, nothing kept
+    return ShardMotionDataset(root)
+
+# %% ../nbs/03_data.ipynb #395bbe75
+class ShardMotionDataset(MotionDataset):
+    "A `MotionDataset` over a `write_motion_shards` folder: features and audio are views into memory maps, nothing is loaded."
+    def __init__(self, root, codes: str | None = None, skeleton: str | None = None):
+        from dms.shards import ShardDataset
+        from dms.representation import FeatureLayout
+        self.shards = root if isinstance(root, ShardDataset) else ShardDataset(root)
+        meta = self.shards.meta.get("meta", {})
+        if meta.get("content") != SHARD_CONTENT:
+            raise ValueError(f"{self.shards.root} holds no featurized motion (index.json meta content {meta.get('content')!r}, "
+                             f"expected {SHARD_CONTENT!r}): write it with dms prepare / write_motion_shards")
+        self.stored = (meta["codes"], meta["skeleton"])
+        self.codes, self.skeleton = codes or meta["codes"], skeleton or meta["skeleton"]
+        if self.skeleton != meta["skeleton"]:
+            raise ValueError(f"{self.shards.root} holds motion on {meta['skeleton']!r}; expected {self.skeleton!r}")
+        self.fps, self.layout, self.audio_settings = float(meta["fps"]), FeatureLayout(self.skeleton, self.codes), meta.get("audio")
+        self._audio_dim, self.audio_features, self.cache, self.clips = int(meta.get("audio_dim", 0)), None, None, None
+        self._feats, self._audio, self._audio_valid = {}, {}, {}
+        self.ids = np.arange(len(self.shards))                                          # the clips of this view
+        self._lengths = np.asarray(self.shards.index[:, self.shards._col("features", "length")])   # (n,) feature rows
+
+    def __len__(self): return len(self.ids)
+    def _j(self, i: int) -> int:
+        if not -len(self) <= i < len(self): raise IndexError(f"clip index {i} out of range for {len(self)} clips")
+        return int(self.ids[i])
+    def name(self, i: int) -> str: return self.shards.name(self._j(i))
+    def captions(self, i: int) -> list: return self.shards.captions(self._j(i))
+    def words(self, i: int) -> list: return []
+    def frames(self, i: int) -> int: return int(self._lengths[self._j(i)])
+    def params(self, i: int) -> dict: return {}
+    @property
+    def audio_dim(self) -> int: return self._audio_dim
+    def __repr__(self): return f"ShardMotionDataset({len(self)} clips in {self.shards.root}, codes={self.codes!r}, dim={self.dim}, audio_dim={self.audio_dim})"
+
+# %% ../nbs/03_data.ipynb #f3a3d37b
+@patch
+def features(self: ShardMotionDataset, i: int) -> np.ndarray:
+    "Features (T-1, D) of clip `i`: a view into the map (computed from the stored positions, uncached, for other codes)."
+    if self.codes == self.stored[0]: return np.asarray(self.shards.clip(self._j(i), ["features"])["features"])
+    from dms.representation import motion_features
+    return motion_features(np.asarray(self.shards.clip(self._j(i), ["positions"])["positions"]), self.codes, self.skeleton)
+
+@patch
+def audio(self: ShardMotionDataset, i: int) -> tuple[np.ndarray, bool]:
+    if "audio" not in self.shards.fields: return np.zeros((self.frames(i), 0), np.float32), False
+    v = self.shards.clip(self._j(i), ["audio"])["audio"]                    # (T-1, audio_dim + 2) memory-mapped
+    return np.asarray(v[:, :-2]), bool(len(v) and v[0, -1] > 0.5)
+
+@patch
+def audio_valid(self: ShardMotionDataset, i: int) -> np.ndarray | None:
+    a, has = self.audio(i)
+    return np.asarray(self.shards.clip(self._j(i), ["audio"])["audio"][:, -2] > 0.5) if has else None
+
+@patch
+def subset(self: ShardMotionDataset, indices) -> ShardMotionDataset:
+    out = ShardMotionDataset.__new__(ShardMotionDataset); out.__dict__.update(self.__dict__)
+    out.ids = self.ids[np.asarray([int(i) for i in indices], dtype=np.int64)]
+    return out
+
+@patch
+def with_codes(self: ShardMotionDataset, codes: str, skeleton: str | None = None) -> ShardMotionDataset:
+    "The same clips with features in layout `codes` (views when stored so, else computed from positions on each read)."
+    if (skeleton or self.skeleton) != self.skeleton: raise ValueError(f"{self.shards.root} holds motion on {self.skeleton!r}; expected {skeleton!r}")
+    if codes != self.stored[0] and "positions" not in self.shards.fields:
+        raise ValueError(f"{self.shards.root} stores {self.stored[0]!r} features and no positions; expected {codes!r} features")
+    from dms.representation import FeatureLayout
+    out = self.subset(range(len(self))); out.codes, out.layout = codes, FeatureLayout(self.skeleton, codes)
+    return out
+
+@patch
+def record(self: ShardMotionDataset, i: int) -> Record:
+    "Clip `i` as a `Record` (positions copied into memory; the features too when they are the record's own, one per frame)."
+    pos = np.asarray(self.shards.clip(self._j(i), ["positions"])["positions"], np.float32)
+    f = self.features(i) if self.codes == self.stored[0] else None
+    return Record(self.name(i), self.captions(i) or ["a person moves"], self.fps, pos, skeleton=self.skeleton,
+                  features=np.array(f) if f is not None and len(f) == len(pos) else None, source="shards",
+                  path=str(self.shards.root))

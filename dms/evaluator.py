@@ -232,6 +232,15 @@ from .record import Record
 
 def clip_items(dataset) -> list[tuple[str, np.ndarray, list[str]]]:
     "(name, body features (t, 137), captions) for every clip (`.positions`/`.captions`) or (features, captions) pair."
+    from dms.data import MotionDataset
+    if isinstance(dataset, MotionDataset) and (dataset.codes == "gpvc" or hasattr(dataset, "with_codes")):
+        # the one featurized dataset (memory-mapped for shards): whole-body views, cut to the body per crop, so nothing is copied
+        ds = dataset if dataset.codes == "gpvc" else dataset.with_codes("gpvc")
+        items = [(ds.name(i), ds.features(i), ds.captions(i)) for i in range(len(ds))]
+        bad = next((n for n, _, c in items if not c), None)
+        if bad is not None: raise ValueError(f"clip {bad!r} has no captions; every training clip needs at least one")
+        return items
+    if isinstance(dataset, MotionDataset): dataset = dataset.clips
     items = []
     for i, d in enumerate(dataset):
         if isinstance(d, Record):   # the data layer's features: computed once per dataset, cached on disk
@@ -264,7 +273,7 @@ def batch_iterator(items, text_encoder, batch_size: int, cfg: EvaluatorConfig, s
             _, f, cs = items[k]
             n = int(rng.integers(min(cfg.min_frames, len(f)), min(cfg.max_frames, len(f)) + 1))
             s = int(rng.integers(0, len(f) - n + 1))
-            crops.append(f[s:s + n]); cap_ids.append(index[cs[int(rng.integers(len(cs)))]])
+            crops.append(body_features(f[s:s + n])); cap_ids.append(index[cs[int(rng.integers(len(cs)))]])
         x, mask = pad_motions(crops, cfg.max_frames, cfg.motion_dim)
         t = tb[cap_ids]
         yield dict(motion=x, mask=mask, text=t.tokens, text_mask=t.mask, sent=t.pooled)
@@ -272,7 +281,8 @@ def batch_iterator(items, text_encoder, batch_size: int, cfg: EvaluatorConfig, s
 # %% ../nbs/08a_evaluator.ipynb #697c7b39
 def fit_normalizer(model: Evaluator, items) -> None:
     "Set `model`'s motion normaliser to the per-feature mean/std over all frames of `items`."
-    allf = np.concatenate([f for _, f, _ in items])
+    from dms.data import stats_sample   # at most STATS_FRAMES frames: every frame of a small dataset
+    allf = np.concatenate([body_features(f) for f in stats_sample([f for _, f, _ in items])])
     model.set_normalizer(allf.mean(0), allf.std(0))
 
 def train_evaluator(dataset, config: EvaluatorConfig | None = None, out_dir=None, steps: int = 2000, seed: int = 0,

@@ -6,7 +6,7 @@ cross-attention and on audio by addition and FiLM, with a token-critic head shar
 # %% ../nbs/06_generator.ipynb #f1668106
 from __future__ import annotations
 import math, json
-from dataclasses import dataclass, asdict, replace, fields
+from dataclasses import dataclass, asdict, replace, fields, field
 from pathlib import Path
 import torch
 import torch.nn as nn
@@ -18,7 +18,7 @@ from .core import check_tensor, get_logger, module_device
 # %% auto #0
 __all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'GeneratorConfig', 'generator_config', 'sinusoid', 'SelfAttention',
            'CrossAttention', 'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text', 'Context', 'MotionGenerator',
-           'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator', 'load_generator']
+           'infer_trunk', 'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator', 'load_generator']
 
 # %% ../nbs/06_generator.ipynb #0c8defb7
 from .skeleton import PARTS   # the token streams, in this order (k = 3; body-only HumanML3D: the first, k = 1)
@@ -246,6 +246,7 @@ class Context:
     kv: list            # per block (k, v, mask): (b*K, h, m+1, e), (b*K, h, m+1, e), (b*K, 1, 1, m+1)
     audio: torch.Tensor  # (b, K, n, d) audio embedding at token rate (learned null where dropped/absent)
     batch: int           # b
+    cache: dict = field(default_factory=dict, repr=False, compare=False)   # per-context terms made once (`film_terms`)
 
     @staticmethod
     def cat(items: list) -> "Context":
@@ -403,6 +404,74 @@ def forward(self: MotionGenerator, tokens, text=None, text_mask=None, audio=None
     ctx = self.condition(tokens.shape[1], tokens.shape[0], text, text_mask, audio, drop_text, drop_audio,
                          audio_mask=audio_mask, pad_mask=valid)
     return self.run(tokens.long(), ctx, valid)
+
+# %% ../nbs/06_generator.ipynb #c316ccad
+_PE = {}   # (n, dim, device, dtype) -> sinusoid(n, dim): the position codes, made once per shape
+
+def _pe(n: int, dim: int, device, dtype) -> torch.Tensor:
+    key = (n, dim, str(device), dtype)
+    if key not in _PE:
+        if len(_PE) > 64: _PE.clear()
+        _PE[key] = sinusoid(n, dim, device, dtype)
+    return _PE[key]
+
+def _ln(norm, x): return F.layer_norm(x, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+
+def _mha(att, x, key_mask=None):
+    "`SelfAttention.forward` in eval mode with views instead of einops patterns (same numbers)."
+    B, L, d = x.shape
+    q, k, v = F.linear(x, att.qkv.weight).view(B, L, 3, att.heads, d // att.heads).permute(2, 0, 3, 1, 4)
+    y = F.scaled_dot_product_attention(q, k, v, attn_mask=key_mask)
+    return F.linear(y.permute(0, 2, 1, 3).reshape(B, L, d), att.out.weight, att.out.bias)
+
+def _block_infer(blk, x, kv, key_mask, film):
+    "`Block.forward` in eval mode: FiLM terms given, `key_mask (b k, 1, 1, n)` or None (no padding)."
+    b, k, n, d = x.shape
+    if blk.spatial is not None:
+        h = _ln(blk.n1, x).permute(0, 2, 1, 3).reshape(b * n, k, d)
+        x = x.add_(_mha(blk.spatial, h).view(b, n, k, d).permute(0, 2, 1, 3))           # in place: the same sums
+    x = x.add_(_mha(blk.temporal, _ln(blk.n2, x).reshape(b * k, n, d), key_mask).view(b, k, n, d))
+    cr, (ck, cv, cm) = blk.cross, kv
+    q = F.linear(_ln(blk.n3, x).reshape(b * k, n, d), cr.q.weight).view(b * k, n, cr.heads, d // cr.heads).transpose(1, 2)
+    y = F.scaled_dot_product_attention(q, ck.to(q.dtype), cv.to(q.dtype), attn_mask=cm)
+    x = x.add_(F.linear(y.transpose(1, 2).reshape(b * k, n, d), cr.out.weight, cr.out.bias).view(b, k, n, d))
+    if film is not None: x = x.mul_(film[0]).add_(film[1])                                  # film[0] is 1 + gamma
+    ff1, ff2 = blk.ff[0], blk.ff[3]
+    return x.add_(F.linear(F.gelu(F.linear(_ln(blk.n4, x), ff1.weight, ff1.bias)), ff2.weight, ff2.bias))
+
+def infer_trunk(model, tokens, kv, audio, films, pe, key_mask, head: str, mask_codes: bool):
+    "The pass of `infer` on prepared inputs (no Python-side data-dependent branches: `torch.compile` takes it whole)."
+    x = model.tok_emb(tokens.transpose(1, 2) + model.offsets[None, :, None])               # (b, k, n, d)
+    x = x.add_(pe).add_(model.stream_emb[None, :, None]).add_(audio.to(x.dtype))
+    for blk, kvi, film in zip(model.blocks, kv, films): x = _block_infer(blk, x, kvi, key_mask, film)
+    h = _ln(model.norm, x)                                                                   # (b, k, n, d)
+    if head == "critic": return torch.einsum("bknd,kd->bnk", h, model.critic_w) + model.critic_b   # (b, n, k)
+    logits = torch.einsum("bknd,kcd->bnkc", h, model.head_w) + model.head_b                 # (b, n, k, c)
+    if mask_codes: logits = logits.masked_fill(~model.code_valid, -1e9)
+    if head == "logits": return logits
+    return logits, torch.einsum("bknd,kd->bnk", h, model.critic_w) + model.critic_b
+
+@patch
+def film_terms(self: MotionGenerator, ctx: Context) -> list:
+    "Per block, FiLM's `(1 + gamma, beta)` `(b, K, n, d)` from `ctx.audio` (None where a block has no FiLM), kept in `ctx`."
+    def terms(film):
+        gamma, beta = film(ctx.audio).chunk(2, dim=-1)
+        return 1 + gamma, beta
+    if "film" not in ctx.cache: ctx.cache["film"] = [None if blk.film is None else terms(blk.film) for blk in self.blocks]
+    return ctx.cache["film"]
+
+@patch
+@torch.inference_mode()   # it adds in place, which autograd could not differentiate
+def infer(self: MotionGenerator, tokens, ctx: Context, head: str = "both", trunk=None):
+    "`run` in eval mode, bit for bit, with less work: `head` 'logits' -> logits `(b, n, k, c)`, 'critic' -> `(b, n, k)`, 'both' -> both."
+    if head not in ("logits", "critic", "both"): raise ValueError(f"head must be 'logits', 'critic' or 'both', got {head!r}")
+    if self.training: raise ValueError("infer is for eval mode (no dropout): call model.eval(), or use run")
+    cfg, (b, n, K) = self.cfg, tokens.shape
+    valid = (tokens != cfg.pad_id).any(-1)                                                   # (b, n)
+    key_mask = None if bool(valid.all()) else valid.repeat_interleave(K, 0)[:, None, None, :]   # (b k, 1, 1, n)
+    pe = _pe(n, cfg.dim, self.tok_emb.weight.device, self.tok_emb.weight.dtype)
+    return (trunk or infer_trunk)(self, tokens, ctx.kv, ctx.audio, self.film_terms(ctx), pe, key_mask, head,
+                                   not bool(self.code_valid.all()))
 
 # %% ../nbs/06_generator.ipynb #87c668fd
 def cosine_mask(valid, num_streams, tau_per_stream=0.5, generator=None):

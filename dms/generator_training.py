@@ -5,61 +5,64 @@ accuracy and critic AUC, and `train_generator` on the shared training loop."""
 
 # %% ../nbs/06a_generator_training.ipynb #10be924d
 from __future__ import annotations
-import json, math, random
+import json, math, random, warnings
 from dataclasses import asdict
 from pathlib import Path
 import numpy as np
 import torch
 from .core import get_logger, module_device, atomic_write
 from .audio import fit_audio_stats
+from .windows import WindowDataset, window_starts   # the one window dataset: token windows too
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, mlm_loss, cosine_mask, gumbel_sample,
                            binary_auc, save_generator)
 
 log = get_logger("generator_training")
 
 # %% auto #0
-__all__ = ['log', 'TokenWindows', 'collate_tokens', 'generator_step', 'evaluate_generator', 'token_windows', 'token_batches',
-           'train_generator', 'plot_generator_metrics']
+__all__ = ['log', 'TokenClips', 'TokenWindows', 'collate_tokens', 'generator_step', 'evaluate_generator', 'token_windows',
+           'token_batches', 'train_generator', 'plot_generator_metrics']
 
 # %% ../nbs/06a_generator_training.ipynb #bc55f627
-class TokenWindows(torch.utils.data.Dataset):
-    "Windows of motion tokens with optional text and audio; items are dicts (see `collate_tokens`)."
-    def __init__(self, items: list, codebook_sizes, text_dim: int = 384, audio_dim: int = 35, names=None):
-        if not items: raise ValueError("TokenWindows needs at least one item, got an empty list")
-        for i, it in enumerate(items):
-            t = it.get("tokens")
+class TokenClips:
+    "Each clip's motion tokens with its encoded captions and audio: the source a `WindowDataset` cuts token windows from."
+    def __init__(self, tokens: list, codebook_sizes, names=None, groups=None, captions=None, audio=None, audio_valid=None,
+                 downsample: int | None = 4, text_dim: int = 384, audio_dim: int = 35):
+        if not len(tokens): raise ValueError("TokenClips needs at least one clip, got an empty list")
+        for i, t in enumerate(tokens):
             if not isinstance(t, torch.Tensor) or t.ndim != 2 or t.shape[1] != len(codebook_sizes):
                 raise ValueError(f"item {i}: tokens must be a (n, {len(codebook_sizes)}) tensor, got {getattr(t, 'shape', type(t))}")
-        self.items, self.codebook_sizes = items, tuple(int(c) for c in codebook_sizes)
-        self.text_dim, self.audio_dim, self.names = text_dim, audio_dim, names
-    def __len__(self): return len(self.items)
-    def __getitem__(self, i): return self.items[i]
-    def split(self, frac: float = 0.1, seed: int = 0) -> tuple["TokenWindows", "TokenWindows"]:
-        "(train, held-out) by *group* (items with the same 'group', e.g. one clip, stay together)."
-        groups = sorted({it.get("group", i) for i, it in enumerate(self.items)}, key=str)
-        random.Random(seed).shuffle(groups)
-        held = set(groups[: max(1, round(frac * len(groups)))])
-        a = [it for i, it in enumerate(self.items) if it.get("group", i) not in held]
-        b = [it for i, it in enumerate(self.items) if it.get("group", i) in held]
-        mk = lambda xs: TokenWindows(xs, self.codebook_sizes, self.text_dim, self.audio_dim)
-        return mk(a), mk(b)
+        n = len(tokens)
+        self._tokens, self.codebook_sizes = list(tokens), tuple(int(c) for c in codebook_sizes)
+        self._names = [str(i) for i in range(n)] if names is None else list(names)
+        self._groups = list(self._names) if groups is None else list(groups)
+        self._captions = [[] for _ in range(n)] if captions is None else [list(c) for c in captions]   # (text (m, dt), mask (m,)) pairs
+        self._audio = [None] * n if audio is None else list(audio)                  # (frames, da) or None
+        self._valid = [None] * n if audio_valid is None else list(audio_valid)      # (frames,) bool or None
+        self.downsample, self.text_dim, self.audio_dim = downsample, text_dim, audio_dim
+    def __len__(self): return len(self._tokens)
+    def tokens(self, i): return self._tokens[i]
+    def name(self, i): return self._names[i]
+    def group(self, i): return self._groups[i]
+    def captions(self, i): return self._captions[i]
+    def audio(self, i): return self._audio[i], self._audio[i] is not None
+    def audio_valid(self, i): return self._valid[i]
+    def __repr__(self): return f"TokenClips({len(self)} clips, codebooks {self.codebook_sizes})"
 
-    def draw(self, i: int, epoch: int, seed: int = 0) -> dict:
-        "Item `i` with its text drawn afresh from all of its clip's `captions`, reproducibly from `(seed, epoch, i)`."
-        it = self.items[i]
-        caps = it.get("captions")
-        if not caps: return it
-        text, mask = caps[int(np.random.default_rng([seed, epoch, i]).integers(len(caps)))]
-        return {**it, "text": text, "text_mask": mask}
-
-    def audio_stats(self) -> tuple[np.ndarray, np.ndarray] | None:
-        "Per-channel (mean, std) of the items' audio over its valid frames (`dms.audio.fit_audio_stats`), or None."
-        with_audio = [it for it in self.items if it.get("audio") is not None]
-        if not with_audio: return None
-        feats = [np.asarray(it["audio"], np.float32) for it in with_audio]
-        valid = [np.ones(len(f), bool) if it.get("audio_mask") is None else np.asarray(it["audio_mask"], bool)
-                 for f, it in zip(feats, with_audio)]
-        return fit_audio_stats(feats, valid)
+class TokenWindows(WindowDataset):
+    "Deprecated (removed in 0.3): a `WindowDataset` with one window per item dict; build `WindowDataset(TokenClips(...))` or use `token_windows`."
+    def __init__(self, items: list, codebook_sizes, text_dim: int = 384, audio_dim: int = 35, names=None):
+        warnings.warn("TokenWindows is deprecated and goes in 0.3: token windows are a `dms.windows.WindowDataset` over "
+                      "`TokenClips` (see `token_windows`)", DeprecationWarning, stacklevel=2)
+        if not items: raise ValueError("TokenWindows needs at least one item, got an empty list")
+        caps = [it.get("captions") or ([] if it.get("text") is None else [(it["text"], it["text_mask"])]) for it in items]
+        src = TokenClips([it.get("tokens") for it in items], codebook_sizes, names=names,
+                         groups=[it.get("group", i) for i, it in enumerate(items)], captions=caps,
+                         audio=[it.get("audio") for it in items], audio_valid=[it.get("audio_mask") for it in items],
+                         downsample=None, text_dim=text_dim, audio_dim=audio_dim)   # None: each item's whole audio
+        n = max(1, max(len(t) for t in src._tokens))
+        super().__init__(src, length=n, stride=n, min_len=1, draw_text=False)    # one window per item
+    @property
+    def items(self) -> list: return [self[k] for k in range(len(self))]
 
 # %% ../nbs/06a_generator_training.ipynb #f4a35256
 def collate_tokens(items: list, pad_id: int, downsample: int = 4) -> dict:
@@ -124,61 +127,53 @@ def evaluate_generator(model: MotionGenerator, dataset, batch_size: int = 32, se
                 sample_real=float(y.float().mean()), num_masked=int(total))
 
 # %% ../nbs/06a_generator_training.ipynb #cc13fb0f
-def _split_windows(n: int, window: int, stride: int, min_len: int) -> list[tuple[int, int]]:
-    "Token ranges of windows of `window` with `stride`; the tail window kept if >= `min_len` tokens."
-    if n < min_len: return []
-    out = [(s, min(s + window, n)) for s in range(0, max(n - window, 0) + 1, stride)]
-    if out[-1][1] < n and n - (out[-1][0] + stride) >= min_len: out.append((out[-1][0] + stride, n))
-    return out
-
 @torch.no_grad()
 def token_windows(data, tokenizer, text_encoder=None, window: int = 30, stride: int | None = None,
-                  min_len: int = 8) -> TokenWindows:
-    "Encode a `MotionDataset` (or list of `Clip`s) into token windows with encoded captions and audio features."
+                  min_len: int = 8) -> WindowDataset:
+    "Encode a `MotionDataset` (in memory or memory-mapped shards; or a list of `Clip`s) into a `WindowDataset` of token windows with encoded captions and audio."
     if not hasattr(data, "features"):
         from dms.data import MotionDataset
         data = MotionDataset(list(data))
     stride, ds = stride or window // 2, tokenizer.downsample
-    items, names, cache = [], [], {}
+    toks, names, caps, auds, valid, cache = [], [], [], [], [], {}
     def enc(text):
         if text not in cache: tb = text_encoder.encode([text]); cache[text] = (tb.tokens[0].float().cpu(), tb.mask[0].cpu())
         return cache[text]
     was = tokenizer.training; tokenizer.eval()
     for i in range(len(data)):
         it = data[i]
-        feats = np.asarray(it["features"], dtype=np.float32)                            # (T-1, D)
+        feats = np.array(it["features"], dtype=np.float32)                              # (T-1, D), copied out of a map
         T = (len(feats) // ds) * ds
         if T < ds * min_len: continue
-        toks = tokenizer.encode(torch.as_tensor(feats[None, :T], device=module_device(tokenizer)))[0].cpu()  # (n, k)
-        for w, (s, e) in enumerate(_split_windows(len(toks), window, stride, min_len)):
-            item = dict(tokens=toks[s:e].long(), group=it["name"].split("~")[0], text=None, text_mask=None, audio=None)
-            if text_encoder is not None:   # every caption, drawn afresh each epoch (`draw`); a fixed one for evaluation
-                item["captions"] = [enc(c) for c in it["captions"]]
-                item["text"], item["text_mask"] = item["captions"][w % len(item["captions"])]
-            if it.get("has_audio"):   # frames [4s, 4e): the same seconds as the window's tokens
-                item["audio"] = torch.as_tensor(np.asarray(it["audio"][s * ds: e * ds], dtype=np.float32))
-                if it.get("audio_valid") is not None:   # False past the end of the clip's track
-                    item["audio_mask"] = torch.as_tensor(np.asarray(it["audio_valid"][s * ds: e * ds], dtype=bool))
-            items.append(item); names.append(f"{it['name']}@{s}")
+        toks.append(tokenizer.encode(torch.as_tensor(feats[None, :T], device=module_device(tokenizer)))[0].cpu().long())  # (n, k)
+        names.append(it["name"])
+        caps.append([] if text_encoder is None else [enc(c) for c in it["captions"]])  # drawn afresh each epoch; fixed for evaluation
+        has = bool(it.get("has_audio"))   # frame-aligned: token j covers audio frames [4j, 4j + 4)
+        auds.append(np.array(it["audio"], np.float32) if has else None)
+        valid.append(np.array(it["audio_valid"], bool) if has and it.get("audio_valid") is not None else None)  # False past the track's end
     tokenizer.train(was)
-    return TokenWindows(items, tokenizer.codebook_sizes, text_dim=getattr(text_encoder, "dim", 384),
-                        audio_dim=int(getattr(data, "audio_dim", 35)) or 35, names=names)
+    if not toks: raise ValueError(f"no clip has {ds * min_len} feature frames (min_len={min_len} tokens of {ds} frames): no token windows")
+    src = TokenClips(toks, tokenizer.codebook_sizes, names=names, groups=[n.split("~")[0] for n in names], captions=caps,
+                     audio=auds, audio_valid=valid, downsample=ds, text_dim=getattr(text_encoder, "dim", 384),
+                     audio_dim=int(getattr(data, "audio_dim", 35)) or 35)
+    return WindowDataset(src, length=window, stride=stride, min_len=min_len, draw_text=False)
 
 # %% ../nbs/06a_generator_training.ipynb #d4eb7989
-def token_batches(dataset: TokenWindows, batch_size: int, pad_id: int, downsample: int = 4, seed: int = 0, epoch: int = 0):
+def token_batches(dataset: WindowDataset, batch_size: int, pad_id: int, downsample: int = 4, seed: int = 0, epoch: int = 0):
     "One epoch of shuffled `collate_tokens` batches, reproducible from `(seed, epoch)`; captions drawn afresh (`draw`)."
     order = torch.randperm(len(dataset), generator=torch.Generator().manual_seed(seed * 1000 + epoch)).tolist()
     for i in range(0, len(order) - batch_size + 1 if len(order) >= batch_size else 1, batch_size):
         yield collate_tokens([dataset.draw(j, epoch, seed) for j in order[i:i + batch_size]], pad_id, downsample)
 
 # %% ../nbs/06a_generator_training.ipynb #0ecf9d07
-def train_generator(token_dataset: TokenWindows, config="tiny", out_dir=None, steps: int = 2000, seed: int = 0,
-                    eval_dataset: TokenWindows | None = None, batch_size: int = 32, lr: float = 3e-4,
+def train_generator(token_dataset: WindowDataset, config="tiny", out_dir=None, steps: int = 2000, seed: int = 0,
+                    eval_dataset: WindowDataset | None = None, batch_size: int = 32, lr: float = 3e-4,
                     warmup: int | None = None, eval_every: int = 0, log_every: int = 10, ckpt_dir=None,
                     device=None, progress: bool = True, **overrides) -> "TrainResult":
     "Train a generator on `token_dataset`; -> `TrainResult` (model, history, metrics: final train/held-out evaluation)."
     from dms.train import TrainConfig, TrainResult, fit
-    if not isinstance(token_dataset, TokenWindows): raise ValueError(f"token_dataset must be a TokenWindows, got {type(token_dataset).__name__}")
+    if not (isinstance(token_dataset, WindowDataset) and token_dataset.unit == "tokens"):
+        raise ValueError(f"token_dataset must be a WindowDataset of token windows (see `token_windows`), got {token_dataset!r}")
     cfg = generator_config(config, **{"codebook_sizes": token_dataset.codebook_sizes, "text_dim": token_dataset.text_dim,
                                       "audio_dim": token_dataset.audio_dim, **overrides})
     torch.manual_seed(seed)

@@ -179,7 +179,7 @@ def global_step(model: GlobalMotionPredictor, batch: torch.Tensor, tokenizer=Non
 
 # %% ../nbs/05a_global.ipynb #b4ad90db
 from .train import TrainConfig, TrainResult, fit
-from .data import clip_features, split_names, window_batches   # the one data layer
+from .data import clip_features, split_names, stats_sample, window_batches   # the one data layer
 from .checkpoint import save_model
 import json
 
@@ -200,7 +200,7 @@ def train_global(dataset, config="tiny", out_dir=None, steps: int = 1000, seed: 
     feats, names = clip_features(dataset, config.codes, config.skeleton)
     tr, va = split_names(names, val_fraction, seed)
     train_f, val_f = [feats[i] for i in tr], [feats[i] for i in va]
-    norm = Normalizer.fit([split_parts(f, config.codes, config.skeleton)["body"] for f in train_f], config.codes, config.skeleton, part="body")
+    norm = Normalizer.fit([split_parts(f, config.codes, config.skeleton)["body"] for f in stats_sample(train_f)], config.codes, config.skeleton, part="body")
     if init is not None:
         config = init.cfg; model = GlobalMotionPredictor(config); model.load_state_dict(init.state_dict())
     else: model = GlobalMotionPredictor(config).set_normalizer(norm)

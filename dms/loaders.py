@@ -364,9 +364,23 @@ def load_records(fmt: str, root, split: str | None = "train", body_model=None, s
     return LOADERS[fmt](root, split=split, skip_bad=skip_bad, **kw)
 
 # %% ../nbs/03c_loaders.ipynb #d9849bb2
-class RecordWindows(torch.utils.data.Dataset):
-    "Fixed-length windows of `Record`s: dict(motion (t, D), mask, length, text, audio (samples,), has_audio, ...)."
+import warnings
+from .windows import WindowDataset   # not dms.data: that imports the bundled sources, which import this module
+
+class _RecordSource:
+    "What a `WindowDataset` asks of its data, answered from records' own per-frame motion (features or flat positions)."
+    def __init__(self, records, fps: float): self.records, self.fps = records, fps
+    def __len__(self): return len(self.records)
+    def frames(self, i: int) -> int: return self.records[i].num_frames
+    def name(self, i: int) -> str: return self.records[i].name
+    def captions(self, i: int) -> list: return list(self.records[i].captions)
+    def words(self, i: int) -> list: return list(self.records[i].words)
+
+class RecordWindows(WindowDataset):
+    "Deprecated, goes in 0.3: `MotionDataset(records).windows(...)`. Windows of records' own motion (t, D), raw audio of the same span."
     def __init__(self, records, length: int, stride: int | None = None, pad: bool = True, seed: int = 0):
+        warnings.warn("dms.loaders.RecordWindows and windows() go in 0.3; use dms.data.MotionDataset(records).windows(length, "
+                      "stride), the one window dataset", DeprecationWarning, stacklevel=2)
         records = list(records)
         if not records: raise ValueError("records must be a non-empty list of Record")
         if not isinstance(length, (int, np.integer)) or length < 1:
@@ -374,21 +388,8 @@ class RecordWindows(torch.utils.data.Dataset):
         fps, dims = {r.fps for r in records}, {r.motion.shape[1] for r in records}
         if len(fps) > 1 or len(dims) > 1:
             raise ValueError(f"records must share fps and motion width to be batched, got fps {fps}, widths {dims}")
-        self.records, self.length, self.seed, self.epoch = records, int(length), seed, 0
-        self.stride = int(stride or length // 2 or 1)
-        self.fps = fps.pop()
-        self.index = []
-        for i, r in enumerate(records):
-            n = r.num_frames
-            if n >= length:
-                starts = list(range(0, n - length + 1, self.stride))
-                if starts[-1] != n - length: starts.append(n - length)
-                self.index += [(i, s, self.length) for s in starts]
-            elif pad: self.index.append((i, 0, n))
-        if not self.index: raise ValueError(f"no record has {length} frames and pad=False: no windows")
-
-    def __len__(self): return len(self.index)
-    def set_epoch(self, epoch: int): self.epoch = int(epoch)
+        self.records, self.fps = records, fps.pop()
+        super().__init__(_RecordSource(records, self.fps), length, int(stride or length // 2 or 1), pad, seed)
 
 # %% ../nbs/03c_loaders.ipynb #f871649b
 @patch
@@ -398,10 +399,7 @@ def __getitem__(self: RecordWindows, k: int) -> dict:
     r = self.records[i]
     motion = np.zeros((self.length, r.motion.shape[1]), np.float32); motion[:n] = r.motion[s:s + n]   # (t, d)
     t0, t1 = s / self.fps, (s + self.length) / self.fps
-    words = [w for a, b, w in r.words if b > t0 and a < t1]
-    rng = np.random.default_rng([self.seed, self.epoch, k])
-    text = " ".join(words) if words else r.captions[int(rng.integers(len(r.captions)))]
-    out = dict(motion=torch.from_numpy(motion), mask=torch.arange(self.length) < n, length=int(n), text=text,
+    out = dict(motion=torch.from_numpy(motion), mask=torch.arange(self.length) < n, length=int(n), text=self.text(k, i, s),
                name=r.name, start_s=float(t0), end_s=float(t1), has_audio=r.audio is not None)
     if r.audio is not None:
         a, b = int(round(t0 * r.sample_rate)), int(round(t1 * r.sample_rate))
@@ -410,5 +408,5 @@ def __getitem__(self: RecordWindows, k: int) -> dict:
     return out
 
 def windows(records, length: int, stride: int | None = None, pad: bool = True, seed: int = 0) -> RecordWindows:
-    "Fixed-length windows of loaded records with text and audio of the same time span (see `RecordWindows`)."
+    "Deprecated, goes in 0.3 (see `RecordWindows`): fixed-length windows of records with text and audio of the same span."
     return RecordWindows(records, length, stride, pad, seed)

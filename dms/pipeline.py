@@ -13,8 +13,8 @@ from fastcore.basics import patch
 from .core import get_logger, pick_device, module_device, check_array, pretrained_path
 from .motion import Motion
 from .representation import motion_features, features_to_positions
-from .text import TextEncoder, default_text_encoder, load_text_encoder
-from .audio import AudioFeatures, LibrosaFeatures, load_audio, prepare_wave
+from .text import TextEncoder, default_text_encoder, load_text_encoder, cached_text_encoder
+from .audio import AudioFeatures, LibrosaFeatures, load_audio, prepare_wave, audio_cache_dir
 from .vqvae import WholeBodyTokenizer
 from .global_motion import GlobalMotionPredictor, load_global
 from .generator import MotionGenerator, load_generator
@@ -186,7 +186,9 @@ def _audio_context(self: DMS, audio, num_frames: int, sample_rate=None, needed: 
     if audio is None: return None
     if self.audio_features is None: raise ValueError("this pipeline has no audio path (a body-only model trained on text alone); pass audio=None")
     wave, sr = _read_audio(audio, sample_rate)
-    feats, valid = chunked_features(self.audio_features, wave, sr, num_frames)
+    from dms.audio import cached_features_with_mask   # a track heard before is read from the cache (from_pretrained)
+    feats, valid = cached_features_with_mask(self.audio_features, wave, sr, num_frames, getattr(self, "feature_cache", None),
+                                             lambda: chunked_features(self.audio_features, wave, sr, num_frames), chunked=True)
     feats = np.where(valid[:, None], feats, np.nan).astype(np.float32)  # no audio past the track's end: the generator's learned null
     natural = len(wave) / sr
     if natural > num_frames / self.fps + 0.5: log.info(f"audio is {natural:.1f} s long; using its first {num_frames / self.fps:.1f} s")
@@ -360,20 +362,24 @@ def _audio_from_settings(settings: dict) -> AudioFeatures:
     return get_audio_features(**settings)
 
 @patch(cls_method=True)
-def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder | None = None,
+def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder | None = None, cache=None,
                     **kw) -> "DMS":
-    "Load a pipeline folder (default: the bundled tiny model). `text_encoder` overrides the one `pipeline.json` names."
+    "Load a pipeline folder (default: the bundled tiny model). `text_encoder` overrides `pipeline.json`'s; `cache`: folder of the caption and audio caches (None: $DMS_CACHE or ~/.cache/dms, False: none)."
     folder = pipeline_folder(path)
     meta = json.loads((folder / "pipeline.json").read_text()) if (folder / "pipeline.json").exists() else {}
     dev = pick_device(device)
-    te = text_encoder or load_text_encoder(meta.get("text_encoder", "minilm"), device=dev)
+    # captions and audio seen before come from the caches: a warm `dms demo` loads neither MiniLM nor librosa
+    te = text_encoder or cached_text_encoder(meta.get("text_encoder", "minilm"), device=dev,
+                                             cache=False if cache is False else None if cache is None else Path(cache) / "text")
     af = _audio_from_settings(meta.get("audio", {"name": "librosa"}))
     tok = WholeBodyTokenizer.load(folder / "tokenizer", device=dev)
     glob = load_global(folder / "global", device=dev) if tok.needs_global else None   # body-only: root velocity is in the tokens
     if abs(af.fps - tok.fps) > 1e-6: af = None   # a 20 fps body-only model is text-only (the audio features run at 30 fps)
     gen = load_generator(folder / "generator", device=dev)
     opts = {k: meta[k] for k in ("max_seconds", "overlap") if k in meta}
-    return cls(te, af, tok, glob, gen, info=meta, **{**opts, **kw})
+    pipe = cls(te, af, tok, glob, gen, info=meta, **{**opts, **kw})
+    pipe.feature_cache = audio_cache_dir(False if cache is False else None if cache is None else Path(cache) / "audio")
+    return pipe
 
 @patch
 def save_pretrained(self: DMS, path) -> Path:

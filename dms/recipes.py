@@ -14,10 +14,10 @@ from .core import get_logger, atomic_write
 log = get_logger("recipes")
 
 # %% auto #0
-__all__ = ['log', 'FORMATS', 'PRESETS', 'CONFIGS_DIR', 'parse_data_spec', 'as_clip', 'load_dataset', 'body_only', 'model_keys',
-           'train_keys', 'PartRecipe', 'Recipe', 'recipe_from_dict', 'recipe_to_dict', 'shipped_recipes', 'load_recipe',
-           'part_folder', 'write_pipeline_json', 'train_part', 'train_all', 'prepare_shards', 'evaluate_pipeline',
-           'assemble_pretrained', 'describe_pretrained', 'model_card']
+__all__ = ['log', 'FORMATS', 'PRESETS', 'CONFIGS_DIR', 'parse_data_spec', 'as_clip', 'load_dataset', 'body_only', 'training_data',
+           'model_keys', 'train_keys', 'PartRecipe', 'Recipe', 'recipe_from_dict', 'recipe_to_dict', 'shipped_recipes',
+           'load_recipe', 'part_folder', 'body_only_normalizer', 'write_pipeline_json', 'train_part', 'train_all',
+           'prepare_shards', 'evaluate_pipeline', 'assemble_pretrained', 'describe_pretrained', 'model_card']
 
 # %% ../nbs/10b_recipes.ipynb #a2abbd56
 FORMATS = ("humanml3d", "motionx", "aistpp", "beat", "beat2", "smplx")
@@ -63,7 +63,11 @@ def _bundled_clips(**kw) -> list:
     return bundled_clips(**kw)
 
 def _shard_clips(root) -> list:
-    "Clips read back from a `dms prepare` folder (positions memory-mapped until featurized)."
+    "Records read back from a `dms prepare` folder (positions copied into memory; trainers read `training_data`)."
+    from dms.data import ShardMotionDataset, is_motion_shards
+    if is_motion_shards(root):
+        sm = ShardMotionDataset(root)
+        return [sm.record(i) for i in range(len(sm))]
     from dms.shards import ShardDataset
     from dms.record import Clip
     ds = ShardDataset(root)
@@ -73,14 +77,17 @@ def _shard_clips(root) -> list:
 
 def load_dataset(spec: str = "bundled", split: str = "train", seed: int = 0, body_model=None,
                  skip_bad: bool = False) -> list:
-    "The `split` ('train' or 'test') of the dataset `spec` names, as `Clip`s on smplx52 at 30 fps (HumanML3D: t2m22 records at 20 fps)."
+    "The `split` ('train', 'test' or 'all') of the dataset `spec` names, as `Clip`s on smplx52 at 30 fps (HumanML3D: t2m22 records at 20 fps)."
     if split not in ("train", "test", "all"): raise ValueError(f"split must be 'train', 'test' or 'all', got {split!r}")
     kind, arg = parse_data_spec(spec)
     if kind == "bundled": return _bundled_clips(seed=seed, split=split,
                                                 **({"n_procedural": int(arg)} if arg else {}))
-    if kind == "shards": return _shard_clips(Path(arg) / split if (Path(arg) / split / "index.json").is_file() else arg)
+    if kind == "shards":
+        subs = [Path(arg) / s for s in (("train", "test") if split == "all" else (split,)) if (Path(arg) / s / "index.json").is_file()]
+        return [c for d in subs or [Path(arg)] for c in _shard_clips(d)]     # 'all': train + test of `dms prepare`
     from dms import loaders
-    kw = dict(split=split, body_model=body_model, skip_bad=skip_bad)   # seeded splits keep the loaders' own seed
+    # 'all': every motion of the folder, each once (the loaders' split=None: train + val + test and nothing twice)
+    kw = dict(split=None if split == "all" else split, body_model=body_model, skip_bad=skip_bad)   # seeded splits keep the loaders' own seed
     records = loaders.load_records(kind, arg, **kw)                   # the loaders' one entry point
     if getattr(records, "skipped", None): log.warning("--data %s: skipped %d bad file(s)", spec, len(records.skipped))
     if not records: raise ValueError(f"--data {spec!r}: no clips in split {split!r}")
@@ -88,7 +95,20 @@ def load_dataset(spec: str = "bundled", split: str = "train", seed: int = 0, bod
 
 def body_only(clips) -> bool:
     "Whether `clips` are body-only `t2m22` records (HumanML3D): one body stream, HumanML3D's features, no global predictor."
+    sk = getattr(clips, "skeleton", None)   # a `MotionDataset` (in memory or memory-mapped) knows its skeleton
+    if isinstance(sk, str): return sk == "t2m22"
     return bool(clips) and all(getattr(c, "skeleton", "smplx52") == "t2m22" for c in clips)
+
+def training_data(spec: str = "bundled", split: str = "train", seed: int = 0, body_model=None, skip_bad: bool = False):
+    "What the trainers read: for `shards:DIR` of `dms prepare` a memory-mapped `ShardMotionDataset` (flat memory), else `load_dataset`."
+    kind, arg = parse_data_spec(spec)
+    if kind == "shards":
+        from dms.data import ShardMotionDataset, is_motion_shards
+        root = Path(arg) / split if (Path(arg) / split / "index.json").is_file() else Path(arg)
+        if is_motion_shards(root): return ShardMotionDataset(root)
+        log.warning("%s holds positions only (an older dms prepare): featurizing it in memory; run dms prepare again "
+                    "for training with flat memory", root)
+    return load_dataset(spec, split, seed, body_model=body_model, skip_bad=skip_bad)
 
 # %% ../nbs/10b_recipes.ipynb #6cacf480
 from .parts import TRAINABLE   # in training order: the generator needs the tokenizer
@@ -120,7 +140,7 @@ def _trainer(part: str):
     return fn
 
 _PLUMBING = {"dataset", "token_dataset", "eval_dataset", "config", "out_dir", "ckpt_dir", "resume", "progress", "device",
-             "tokenizer", "init", "text_encoder", "stop_at", "overrides", "train_kw"}
+             "tokenizer", "init", "text_encoder", "stop_at", "overrides", "train_kw", "normalizer"}
 _EXTRA_TRAIN = dict(generator=("stride", "val_fraction"))   # token windows and the held-out share, read by `train_part`
 
 def train_keys(part: str) -> tuple:
@@ -267,14 +287,35 @@ def _text_encoder(name: str):
 def _scalars(d: dict) -> dict:
     return {k: v for k, v in d.items() if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
 
+def body_only_normalizer(clips):
+    "(PartNormalizer or None, what it is) for body-only records: HumanML3D's `Mean.npy`/`Std.npy` when the folder has them."
+    from dms.loaders import humanml3d_normalizer
+    from dms.representation import Normalizer
+    from dms.vqvae import PartNormalizer
+    # MoMask's train_vq.py normalises with the release's Mean.npy/Std.npy (T2M-GPT's dataset_VQ.py reads a copy in meta/)
+    recs = clips if isinstance(clips, (list, tuple)) else []              # shards (a MotionDataset) keep no dataset folder
+    roots = sorted({str(Path(c.path).parent.parent) for c in recs if getattr(c, "path", None)})
+    if len(roots) == 1 and all((Path(roots[0]) / f).is_file() for f in ("Mean.npy", "Std.npy")):
+        h = humanml3d_normalizer(roots[0])                                   # (263,) each, read with no pickle
+        return PartNormalizer({"body": Normalizer(h.mean, h.std, "gprvc", "t2m22", part="body")}, "gprvc", "t2m22"), \
+            f"{roots[0]}/Mean.npy, Std.npy"
+    where = f"HumanML3D folder {roots[0]} has" if len(roots) == 1 else "body-only data not read from one HumanML3D folder has"
+    log.warning("%s no Mean.npy/Std.npy: normalizing with statistics of the training split, so the model's normalized "
+                "space differs from T2M-GPT's and MoMask's", where)
+    return None, "training split"
+
 def _fit_tokenizer(clips, pr, tr, tmp, ckpt, resume, progress, **_):
     from dms.tokenizer_training import train_tokenizer
     from dms.vqvae import tokenizer_config, BODY_ONLY
-    # body-only (HumanML3D): one stream on its own 263-d features, root velocity kept in the tokens (as T2M-GPT, MoMask)
-    config = tokenizer_config(pr.preset, **BODY_ONLY, **pr.model) if body_only(clips) else pr.preset
-    model = {} if body_only(clips) else pr.model
-    return train_tokenizer(clips, config, out_dir=tmp, ckpt_dir=ckpt, resume=resume,
-                           progress=progress, **tr, **model).metrics
+    if not body_only(clips):
+        return train_tokenizer(clips, pr.preset, out_dir=tmp, ckpt_dir=ckpt, resume=resume, progress=progress,
+                               **tr, **pr.model).metrics
+    # body-only (HumanML3D): one stream on its own 263-d features, root velocity kept in the tokens (as T2M-GPT, MoMask),
+    # normalized with the release's statistics, which the tokenizer saves (normalizer_body.npz)
+    norm, stats = body_only_normalizer(clips)
+    res = train_tokenizer(clips, tokenizer_config(pr.preset, **BODY_ONLY, **pr.model), out_dir=tmp, ckpt_dir=ckpt,
+                          resume=resume, progress=progress, normalizer=norm, **tr)
+    return {**res.metrics, "normalizer": stats}
 
 def _fit_global(clips, pr, tr, tmp, ckpt, resume, progress, tokenizer_dir=None, **_):
     from dms.global_motion import train_global
@@ -293,7 +334,7 @@ def _fit_generator(clips, pr, tr, tmp, ckpt, resume, progress, recipe, tokenizer
     tok = load_tokenizer(tokenizer_dir)                          # None: the bundled tokenizer
     window = generator_config(pr.preset, **pr.model).window      # tokens per training window (model and data agree)
     tr = dict(tr); stride, val = tr.pop("stride", max(1, window // 3)), tr.pop("val_fraction", 0.12)
-    if body_only(clips):   # the records' own 263-d features at 20 fps, no audio
+    if body_only(clips) and not hasattr(clips, "features"):   # the records' own 263-d features at 20 fps, no audio
         from dms.data import MotionDataset
         clips = MotionDataset(clips, tok.config.codes, audio_features=None,
                               skeleton=tok.config.skeleton)
@@ -363,7 +404,7 @@ def train_part(part: str, data: str | None = None, config: str = "bundled", out=
                     "--no-resume to train again)", final)
         return {"skipped": True,
                 **_scalars(json.loads((final / "metrics.json").read_text()) if (final / "metrics.json").is_file() else {})}
-    clips = load_dataset(data, "train", tr.get("seed", 0), body_model=body_model, skip_bad=skip_bad)
+    clips = training_data(data, "train", tr.get("seed", 0), body_model=body_model, skip_bad=skip_bad)
     if part == "global" and body_only(clips):   # HumanML3D's root features are in the body tokens: nothing to predict
         log.warning("--data %s is body-only (t2m22): its tokens carry the root velocity, so no "
                     "global predictor is trained", data)
@@ -396,14 +437,16 @@ def train_all(data: str | None = None, config: str = "bundled", out=None, steps:
 def prepare_shards(data: str, out, seed: int = 0, overwrite: bool = False, progress: bool = True, body_model=None,
                    skip_bad: bool = False) -> dict:
     "Write the train and test splits of `data` as shard folders `out/train`, `out/test`; -> clips per split."
-    from dms.shards import write_clips
+    from dms.data import write_motion_shards
+    from dms.vqvae import BODY_ONLY
     out = Path(out); out.mkdir(parents=True, exist_ok=True)
     counts = {}
     for split in ("train", "test"):
         clips = load_dataset(data, split, seed, body_model=body_model, skip_bad=skip_bad)
         if not clips: continue
-        write_clips(out / split, clips, {"positions": lambda c: c.positions}, overwrite=overwrite,
-                    progress=progress)
+        # featurized once here (features, audio features, positions); `--data shards:DIR` trains from the maps
+        lay = dict(codes=BODY_ONLY["codes"], skeleton=BODY_ONLY["skeleton"], audio_features=None) if body_only(clips) else {}
+        write_motion_shards(clips, out / split, overwrite=overwrite, progress=progress, **lay)
         counts[split] = len(clips)
     return counts
 
@@ -425,6 +468,11 @@ def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20,
         if not folder.is_dir(): raise FileNotFoundError(f"no evaluator at {folder}: train one with 'dms train evaluator --out {folder}'")
         evaluator = load_evaluator(folder, text_encoder=pipe.text_encoder, device=device)
     test = load_dataset(data, "test", 0, body_model=body_model, skip_bad=skip_bad)
+    if t2m:   # T2M-GPT's evaluation set keeps the motions of 40 to 199 frames (dataset/dataset_TM_eval.py)
+        keep = [c for c in test if 40 <= c.num_frames < 200]
+        if len(keep) < len(test): log.warning("--evaluator t2m: %d of %d test motions outside 40-199 frames left out",
+                                              len(test) - len(keep), len(test))
+        test = keep
     test = test[:max_texts] if max_texts else test
     if t2m and evaluator.read_pos_tags(test) == 0:                    # its text encoder reads the captions' POS tags
         raise ValueError(f"--evaluator {evaluator_dir} needs HumanML3D captions with their "
@@ -437,6 +485,8 @@ def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20,
                           progress=progress, **({"clean_feet": True} if clean_feet else {}))
     table.notes.update(steps=steps, data=data, checkpoint=str(pipeline_folder(checkpoint)),
                        evaluator=str(evaluator_dir or pipeline_folder(checkpoint) / "evaluator"))
+    if t2m: table.notes.update(real_motion="a random crop of a multiple of 4 frames, drawn per repetition (Guo et al.)",
+                               test_frames="40-199", statistics="the evaluator's meta/mean.npy, std.npy")
     if out is not None:
         out = Path(out)
         with atomic_write(out, "w") as f:
@@ -499,7 +549,9 @@ def model_card(folder=None) -> str:
         stamp = meta.get("parts", {}).get(part)
         if stamp: lines += ["",
                             f"preset `{stamp.get('preset')}`, data `{stamp.get('data')}`, train {stamp.get('train')}"]
-        scalars = {k: v for k, v in m.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        flat = {**m, **{f"{k}_{k2}": v2 for k, v in m.items() if isinstance(v, dict) and k != "config"
+                        for k2, v2 in v.items()}}                  # the generator nests train/heldout scores
+        scalars = {k: v for k, v in flat.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         if scalars: lines += ["", "| metric | value |", "|---|---|"] + [f"| {k} | {_fmt(v)} |" for k, v in scalars.items()]
         lines.append("")
     if (folder / "evaluation.md").exists(): lines += ["## dms evaluate", "", (folder / "evaluation.md").read_text()]

@@ -16,9 +16,9 @@ from .skeleton import PARTS
 from .generator import MotionGenerator, Context, gumbel_sample, unpack_text
 
 # %% auto #0
-__all__ = ['cfg_logits', 'filter_logits', 'SampleConfig', 'sample_config', 'bf16_copy', 'sample', 'window_starts', 'slice_audio',
-           'sample_window', 'iter_long', 'sample_long', 'Span', 'TimelineText', 'sample_timeline',
-           'frames_to_token_mask', 'inpaint', 'edit_parts']
+__all__ = ['cfg_logits', 'filter_logits', 'SampleConfig', 'sample_config', 'compiled_trunk', 'bf16_copy', 'sample',
+           'window_starts', 'slice_audio', 'sample_window', 'iter_long', 'sample_long', 'Span', 'TimelineText',
+           'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
 
 # %% ../nbs/07_sampling.ipynb #8c00f1f4
 def cfg_logits(cond, uncond, scale: float):
@@ -93,6 +93,7 @@ class SampleConfig:
     top_p: float | None = None   # keep only the nucleus of probability p (None: all)
     bf16: bool = False           # run a bfloat16 copy of the network (fast on AVX-512 BF16 / AMX; tokens differ)
     autocast: bool = False       # CPU autocast to bfloat16 instead (slower than bf16: it re-casts weights per op)
+    compile: bool = False        # run the passes through torch.compile (a minute of compiling, then faster passes)
 
     def __post_init__(self):
         if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
@@ -124,6 +125,14 @@ def sample_config(cfg: SampleConfig | None = None, **settings) -> SampleConfig:
 
 # %% ../nbs/07_sampling.ipynb #6568afa6
 _BF16 = weakref.WeakKeyDictionary()   # model -> (weight versions, its bfloat16 copy)
+_TRUNK = []                           # the compiled `infer_trunk`, made on first use
+
+def compiled_trunk():
+    "`torch.compile` (inductor) of the generator's inference pass, shared by all models (dynamo compiles per shape)."
+    if not _TRUNK:
+        from dms.generator import infer_trunk
+        _TRUNK.append(torch.compile(infer_trunk))
+    return _TRUNK[0]
 
 def bf16_copy(model: MotionGenerator) -> MotionGenerator:
     "A bfloat16 copy of `model` for inference, made once and made again after the model's weights change."
@@ -150,6 +159,7 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
     if known is not None: _check_codes(known, known_mask, model.cfg.codebook_sizes)
     gen = torch.Generator().manual_seed(int(seed))
     net = bf16_copy(model) if sc.bf16 else model
+    trunk = compiled_trunk() if sc.compile else None
     amp = torch.autocast(dev.type, dtype=torch.bfloat16) if sc.autocast else nullcontext()
     with _eval_mode(net), amp:
         ctx_c = net.condition(n, b, text, text_mask, audio)
@@ -166,10 +176,10 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
             n_next = torch.floor(n_free * math.cos(math.pi / 2 * r)).long() if s < steps - 1 else torch.zeros_like(n_free)
             # 1. predict every masked token (cond + uncond in one forward)
             if use_cfg:
-                lg, _ = net.run(torch.cat([x, x]), ctx); evals += 1
+                lg = net.infer(torch.cat([x, x]), ctx, "logits", trunk); evals += 1
                 lg = cfg_logits(*lg.float().chunk(2), sc.guidance)
             else:
-                lg, _ = net.run(x, ctx_c); evals += 1; lg = lg.float()
+                lg = net.infer(x, ctx_c, "logits", trunk).float(); evals += 1
             lg = filter_logits(lg, sc.top_k, sc.top_p)                                        # (b, n, k, c)
             # 2. sample the masked positions
             temp = sc.temperature * (1 - s / steps) if sc.anneal else sc.temperature
@@ -178,7 +188,7 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
             if int(n_next.sum()) == 0 or s == steps - 1: x = x_hat; break
             # 3. score: critic on the filled grid, or confidence of the new samples
             if sc.use_critic:
-                _, score = net.run(x_hat, ctx_c); evals += 1; score = score.float()           # (b, n, k)
+                score = net.infer(x_hat, ctx_c, "critic", trunk).float(); evals += 1          # (b, n, k)
             else:
                 logp = lg.log_softmax(-1).gather(-1, x_hat[..., None])[..., 0]
                 score = torch.where(is_mask, logp, torch.full_like(logp, float("inf")))

@@ -20,7 +20,8 @@ log = get_logger("t2m_eval")
 # %% auto #0
 __all__ = ['log', 'POS_TAGS', 'VIP_WORDS', 'T2M_FILES', 'FIXTURE_WORDS', 'pos_class', 'is_tagged', 'parse_pos_tokens',
            'T2MConfig', 'MovementConvEncoder', 'MotionEncoderBiGRUCo', 'TextEncoderBiGRUCo', 'config_from_state',
-           'GloveVocab', 'text_inputs', 'T2MEvaluator', 'find_t2m_files', 'load_t2m_evaluator', 'write_t2m_fixture']
+           'GloveVocab', 'text_inputs', 'T2MEvaluator', 'random_crop', 'find_t2m_files', 'load_t2m_evaluator',
+           'write_t2m_fixture']
 
 # %% ../nbs/08e_t2m_eval.ipynb #2d70ac1c
 # index order of the text encoder's part-of-speech one-hot (Guo et al. 2022, Sec. 3.1)
@@ -178,6 +179,8 @@ def text_inputs(tokens, vocab: GloveVocab, max_len: int = 20) -> tuple[np.ndarra
 # %% ../nbs/08e_t2m_eval.ipynb #29cbc11d
 class T2MEvaluator(nn.Module):
     "Guo et al.'s text-motion matching model with its normalisation and vocabulary: `embed_text`, `embed_motion`, `as_motion`."
+    crops_real_motion = True     # real motion is read as a fresh random crop each repetition (`dms.harness.evaluate`)
+
     def __init__(self, cfg: T2MConfig, vocab: GloveVocab, mean, std, source: str = ""):
         super().__init__()
         if vocab.dim != cfg.word_dim:
@@ -231,23 +234,34 @@ def _check_lengths(feats, lengths, cfg) -> list[int]:
             raise ValueError(f"lengths[{i}] = {l}; expected {cfg.unit_length} <= length <= {len(f)} (its frames)")
     return lengths
 
+def random_crop(length: int, rng, unit: int = 4) -> tuple[int, int]:
+    "(start, frames) of the crop Guo et al.'s evaluation reads of a real motion of `length` frames."
+    # T2M-GPT dataset/dataset_TM_eval.py (after Guo et al.'s Text2MotionDatasetV2): the length is rounded down to a
+    # multiple of unit_length, one unit less with probability 1/3, and the crop starts uniformly in [0, length - frames]
+    units = length // unit - (1 if rng.integers(3) == 2 and length // unit > 1 else 0)
+    frames = units * unit
+    return int(rng.integers(length - frames + 1)), frames
+
 @patch
 @torch.no_grad()
-def embed_motion(self: T2MEvaluator, features, lengths=None, batch_size: int = 32) -> np.ndarray:
+def embed_motion(self: T2MEvaluator, features, lengths=None, batch_size: int = 32, crop=None) -> np.ndarray:
     "(n, embed_dim) co-embeddings of HumanML3D features (each (t, 263), 20 fps) of `lengths` frames (default all)."
     c = self.cfg
     feats = [check_array(f, f"features[{i}]", ndim=2, shape=(None, c.pose_dim)).astype(np.float32) for i, f in enumerate(features)]
-    units = [l // c.unit_length for l in _check_lengths(feats, lengths, c)]      # movement steps the GRU reads
+    lengths = _check_lengths(feats, lengths, c)
+    # crop (a np.random.Generator): real motion read as Guo et al.'s random crop; None: from frame 0, L // 4 * 4 frames
+    spans = [random_crop(l, crop, c.unit_length) if crop is not None else (0, l // c.unit_length * c.unit_length) for l in lengths]
     mean, std = self.mean.cpu().numpy(), self.std.cpu().numpy()
     out = []
     for s in range(0, len(feats), batch_size):
-        us = units[s:s + batch_size]
-        t = max(c.max_motion_len, max(us) * c.unit_length)
+        sp = spans[s:s + batch_size]
+        t = max(c.max_motion_len, max(n for _, n in sp))
         t = -(-t // c.unit_length) * c.unit_length
-        x = np.zeros((len(us), t, c.pose_dim), np.float32)                          # (b, t, 263), zero = padding
-        for k, (f, u) in enumerate(zip(feats[s:s + batch_size], us)): x[k, :u * c.unit_length] = (f[:u * c.unit_length] - mean) / std
+        x = np.zeros((len(sp), t, c.pose_dim), np.float32)                          # (b, t, 263), zero = padding
+        for k, (f, (a, n)) in enumerate(zip(feats[s:s + batch_size], sp)): x[k, :n] = (f[a:a + n] - mean) / std
         mov = self.movement_encoder(torch.from_numpy(x[..., :-4]).to(self.device))  # (b, t/4, movement_dim), contacts dropped
-        out.append(self.motion_encoder(mov, us).cpu())
+        # the GRU reads each motion's own units (packed, so order and padding do not matter: T2M-GPT packs unsorted)
+        out.append(self.motion_encoder(mov, [n // c.unit_length for _, n in sp]).cpu())
     return torch.cat(out).numpy() if out else np.zeros((0, c.embed_dim), np.float32)
 
 # %% ../nbs/08e_t2m_eval.ipynb #4c7e0f11

@@ -19,7 +19,8 @@ _log = get_logger("text")
 
 # %% auto #0
 __all__ = ['ALIASES', 'TextBatch', 'masked_mean_pool', 'check_texts', 'TextEncoder', 'HFTextEncoder', 'minilm_dir',
-           'tiny_text_encoder', 'load_text_encoder', 'default_text_encoder', 'CachedTextEncoder']
+           'tiny_text_encoder', 'load_text_encoder', 'default_text_encoder', 'CachedTextEncoder', 'folder_fingerprint',
+           'LazyTextEncoder', 'text_cache_dir', 'cached_text_encoder']
 
 # %% ../nbs/04_text.ipynb #1b1c6d37
 @dataclass
@@ -262,15 +263,18 @@ def default_text_encoder(device=None, max_length: int = 256) -> HFTextEncoder:
 # %% ../nbs/04_text.ipynb #119b018b
 class CachedTextEncoder(TextEncoder):
     "Wrap a `TextEncoder`; remember each caption's tokens in memory and, if `cache_dir` is given, on disk."
-    def __init__(self, encoder: TextEncoder, cache_dir: str | os.PathLike | None = None, max_items: int | None = None):
+    def __init__(self, encoder: TextEncoder, cache_dir: str | os.PathLike | None = None, max_items: int | None = None,
+                 fingerprint: str | None = None):
         self.encoder, self.max_items = encoder, max_items
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
         if self.cache_dir is not None and not self.cache_dir.is_dir():
             raise FileNotFoundError(f"cache_dir {self.cache_dir} does not exist; create it first")
         self.name, self.dim, self.max_length = encoder.name, encoder.dim, encoder.max_length
         self.memory: dict[str, dict] = {}                # key -> {"tokens": (m_i, d), "pooled": (d_pooled,)}
-        model = getattr(encoder, "model", None)           # weights fingerprint: two models sharing a name never mix
-        self.fingerprint = "" if model is None else f"{sum(float(p.double().sum()) for p in model.parameters()):.12e}"
+        # weights fingerprint: two models sharing a name never mix (given: a lazy encoder keeps its model unloaded)
+        model = None if fingerprint is not None else getattr(encoder, "model", None)
+        self.fingerprint = fingerprint if fingerprint is not None else \
+            "" if model is None else f"{sum(float(p.double().sum()) for p in model.parameters()):.12e}"
         self.hits = self.misses = 0
 
     def _key(self, text: str) -> str:
@@ -308,3 +312,71 @@ def _store(self: CachedTextEncoder, key: str, entry: dict):
     self.memory[key] = entry
     if self.cache_dir is not None:
         with atomic_write(self.cache_dir / f"{key}.safetensors") as fh: fh.write(st_save(entry))
+
+# %% ../nbs/04_text.ipynb #1f0b6078
+def folder_fingerprint(path) -> str:
+    "A hash of every file's relative name, size and modification time under `path` (the weights are not read)."
+    path, h = Path(path), hashlib.blake2b(digest_size=16)
+    for f in sorted(p for p in path.rglob("*") if p.is_file()):
+        st = f.stat(); h.update(f"{f.relative_to(path)}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+    return h.hexdigest()
+
+def _folder_limits(path: Path) -> tuple[int, int]:
+    "(dim, max_length) of a model folder from config.json and tokenizer_config.json, as `HFTextEncoder` derives them."
+    import json
+    cfg = json.loads((path / "config.json").read_text())
+    cfg = cfg.get("text_config") or cfg
+    dim = cfg.get("d_model") or cfg.get("hidden_size")
+    if not dim: raise ValueError(f"{path / 'config.json'}: no d_model or hidden_size; cannot tell the encoder's width")
+    tc = path / "tokenizer_config.json"
+    tl = json.loads(tc.read_text()).get("model_max_length") if tc.is_file() else None
+    limits = [int(l) for l in (cfg.get("max_position_embeddings"), tl if tl and tl < 1_000_000 else None) if l]
+    return int(dim), min(limits) if limits else 512
+
+# %% ../nbs/04_text.ipynb #4a7110d4
+class LazyTextEncoder(TextEncoder):
+    "The `HFTextEncoder` of a local model folder (mean pooling), loaded on the first `encode`."
+    def __init__(self, path, name: str | None = None, device=None, max_length: int | None = None):
+        self.path = Path(path)
+        self.dim, limit = _folder_limits(self.path)
+        self.max_length = min(limit, int(max_length)) if max_length else limit
+        self.name, self.pooling, self._device, self._encoder = name or str(self.path.resolve()), "mean", pick_device(device), None
+
+    def loaded(self) -> HFTextEncoder:
+        "The real encoder (loaded now if it is not yet)."
+        if self._encoder is None:
+            self._encoder = _load_hf(self.path, self.name, self.max_length, True, None).to(self._device)
+        return self._encoder
+    @property
+    def model(self): return self.loaded().model
+    @property
+    def tokenizer(self): return self.loaded().tokenizer
+    @property
+    def device(self) -> torch.device: return self._device
+    def to(self, device) -> "LazyTextEncoder":
+        self._device = pick_device(device)
+        if self._encoder is not None: self._encoder.to(self._device)
+        return self
+    def encode(self, texts, batch_size: int = 64, allow_empty: bool = False) -> TextBatch:
+        return self.loaded().encode(texts, batch_size=batch_size, allow_empty=allow_empty)
+
+# %% ../nbs/04_text.ipynb #04346b41
+def text_cache_dir(cache=None) -> Path | None:
+    "The caption cache folder: `cache`, else `$DMS_CACHE/text`, else `~/.cache/dms/text`; None for `cache=False`."
+    if cache is False: return None
+    if cache is None:
+        base = os.environ.get("DMS_CACHE")
+        cache = Path(base) / "text" if base else Path.home() / ".cache" / "dms" / "text"
+    return Path(cache)
+
+def cached_text_encoder(name_or_path: str | os.PathLike = "minilm", device=None, cache=None) -> TextEncoder:
+    "`load_text_encoder`, except that a local folder's model loads only for captions not in the disk cache (`text_cache_dir`)."
+    key = str(minilm_dir()) if str(name_or_path).lower() in _MINILM_NAMES else str(name_or_path)
+    path, folder = Path(key).expanduser(), text_cache_dir(cache)
+    if folder is None or not (path / "config.json").is_file(): return load_text_encoder(name_or_path, device=device)
+    try: folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        _log.warning("cannot create the caption cache %s (%s); loading the text encoder without it", folder, e)
+        return load_text_encoder(name_or_path, device=device)
+    name = "all-MiniLM-L6-v2" if path == minilm_dir() else str(path.resolve())   # as load_text_encoder names it
+    return CachedTextEncoder(LazyTextEncoder(path, name, device), folder, fingerprint=folder_fingerprint(path))

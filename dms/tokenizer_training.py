@@ -12,7 +12,7 @@ import torch
 from .core import atomic_write, get_logger, module_device, pretrained_path
 from .skeleton import PARTS, get_skeleton
 from .representation import motion_features, features_to_positions
-from .data import clip_features, split_names, window_batches
+from .data import clip_features, split_names, stats_sample, window_batches
 from .train import TrainConfig, TrainResult, fit, History
 from .vqvae import (TokenizerConfig, WholeBodyTokenizer, PartNormalizer, tokenizer_config, tokenizer_step,
                        codebook_stats)
@@ -34,19 +34,20 @@ def reconstruction_metrics(tokenizer: WholeBodyTokenizer, features: list, window
     dev, sk = module_device(tokenizer), get_skeleton(tokenizer.config.skeleton)
     hands = [j for p in ("left_hand", "right_hand") for j in sk.parts[p]]
     wrist = np.array([sk.parents[min(sk.parts[p])] for p in ("left_hand", "right_hand") for _ in sk.parts[p]], int)
-    err = dict(body=[], hands=[], hands_wrist=[]); codes_all = []
+    err = {k: [0.0, 0] for k in ("body", "hands", "hands_wrist")}; codes_all = []   # running (sum, count): memory flat in the data
+    def add(k, a): err[k][0] += float(np.sum(a, dtype=np.float64)); err[k][1] += a.size
     for c in (c for f in features for c in _chunks(f, window, tokenizer.downsample)):  # 4 s windows, as the generator sees
-        x = torch.as_tensor(c, dtype=torch.float32, device=dev)[None]  # (1, t, D)
+        x = torch.as_tensor(np.array(c, np.float32), device=dev)[None]  # (1, t, D), copied out of a memory map
         codes = tokenizer.encode(x); codes_all.append(codes[0].cpu())
         y = tokenizer.decode(codes)[0].cpu().numpy()
         P, Q = (features_to_positions(a, tokenizer.config.codes, tokenizer.config.skeleton) for a in (c, y))
         P, Q = P - P[:, :1], Q - Q[:, :1]  # root-aligned (t, j, 3)
         e = np.linalg.norm(P - Q, axis=-1) * 1000  # (t, j) mm
-        err["body"].append(e[:, 1:sk.part_slice("body").stop]); err["hands"].append(e[:, hands])
+        add("body", e[:, 1:sk.part_slice("body").stop]); add("hands", e[:, hands])
         ew = np.linalg.norm((P[:, hands] - P[:, wrist]) - (Q[:, hands] - Q[:, wrist]), axis=-1) * 1000
-        err["hands_wrist"].append(ew)
+        add("hands_wrist", ew)
     tokenizer.train(was)
-    out = {f"mpjpe_{k}_mm": float(np.concatenate([a.reshape(-1) for a in v]).mean()) for k, v in err.items() if hands or k == "body"}  # body-only: no hand rows
+    out = {f"mpjpe_{k}_mm": s / max(n, 1) for k, (s, n) in err.items() if hands or k == "body"}  # body-only: no hand rows
     codes_all = torch.cat(codes_all, 0)  # (n, k)
     for i, p in enumerate(tokenizer.streams):
         st = codebook_stats(codes_all[:, i], tokenizer.codebook_sizes[i])
@@ -57,7 +58,7 @@ def reconstruction_metrics(tokenizer: WholeBodyTokenizer, features: list, window
 def train_tokenizer(dataset, config="tiny", out_dir=None, steps: int = 1000, seed: int = 0, batch_size: int = 32,
                     window: int = 64, lr: float = 1e-3, warmup: int = 50, val_fraction: float = 0.15,
                     eval_every: int = 0, ckpt_dir=None, resume: bool = True, progress: bool = True, stop_at: int | None = None,
-                    **overrides) -> TrainResult:
+                    normalizer: PartNormalizer | None = None, **overrides) -> TrainResult:
     "Train a `WholeBodyTokenizer` (`config`: a preset name or a `TokenizerConfig`) on `dataset` (records, a `MotionDataset` or feature arrays)."
     torch.manual_seed(seed)
     cfg = tokenizer_config(config, **overrides) if isinstance(config, str) else config
@@ -65,7 +66,8 @@ def train_tokenizer(dataset, config="tiny", out_dir=None, steps: int = 1000, see
     feats, names = clip_features(dataset, cfg.codes, cfg.skeleton)            # featurized once, from the disk cache
     tr, va = split_names(names, val_fraction, seed)
     train_f, val_f = [feats[i] for i in tr], [feats[i] for i in va]
-    model = WholeBodyTokenizer.from_config(cfg, PartNormalizer.fit(train_f, cfg.codes, cfg.skeleton))
+    # fixed statistics when given (HumanML3D's Mean.npy/Std.npy in body-only mode), else fitted on the training split
+    model = WholeBodyTokenizer.from_config(cfg, normalizer or PartNormalizer.fit(stats_sample(train_f), cfg.codes, cfg.skeleton))
     tcfg = TrainConfig(lr=lr, warmup=warmup, steps=steps, batch_size=batch_size, eval_every=eval_every, seed=seed,
                        ckpt_every=0 if ckpt_dir is None else max(steps // 4, 1), log_every=max(1, min(10, steps // 20)))
     eval_fn = (lambda m: reconstruction_metrics(m, val_f)) if val_f else None

@@ -14,8 +14,8 @@ from .core import check_array, to_numpy, atomic_write
 
 # %% auto #0
 __all__ = ['PART_NAMES', 'FIGURES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets',
-           'offscreen_pyvista', 'blend_color', 'TubeFigure', 'Scene', 'render_png', 'render_frames', 'MannequinFigure',
-           'SticksInMannequin', 'render_video', 'embed_video', 'playback_controls', 'show']
+           'offscreen_pyvista', 'blend_color', 'add_shaded', 'TubeFigure', 'Scene', 'render_png', 'render_frames',
+           'MannequinFigure', 'SticksInMannequin', 'render_video', 'embed_video', 'playback_controls', 'show']
 
 # %% ../nbs/09_viewer.ipynb #e2b10bbc
 from .skeleton import PARTS
@@ -147,10 +147,19 @@ def blend_color(color: str, to_white: float) -> tuple:
     return tuple(float(x) for x in c + (1 - c) * to_white)
 
 # %% ../nbs/09_viewer.ipynb #5f2736d8
+def add_shaded(plotter, algorithm, color):
+    "Add a filter whose output carries point normals, Phong-shaded: `smooth_shading=True` without pyvista's per-frame Python step."
+    # pyvista's smooth shading puts a Python algorithm in the pipeline (it passes these normals through unchanged); on
+    # every frame it costs as much as the tubes themselves. Same normals and Phong interpolation give the same pixels.
+    actor = plotter.add_mesh(algorithm, color=color, smooth_shading=False)
+    actor.prop.interpolation = "phong"
+    return actor
+
 class TubeFigure:
     "Tubes + spheres for one pose of one track, in three part colours; `set_pose` moves it in place."
     def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0):
-        import vtk
+        from vtkmodules.vtkFiltersCore import vtkTubeFilter, vtkGlyph3D   # not `import vtk`: it loads all 150 VTK libraries
+        from vtkmodules.vtkFiltersSources import vtkSphereSource
         pv = offscreen_pyvista()
         self.polys = []                        # (part joint ids, joint PolyData, bone PolyData)
         bones = track.bones
@@ -162,15 +171,15 @@ class TubeFigure:
             bone_pd = pv.PolyData(pts.copy(), lines=np.c_[np.full(len(pb), 2), pb].ravel()) if len(pb) else None
             joint_pd = pv.PolyData(pts[jids].copy()) if len(jids) else None
             if bone_pd is not None:
-                tube = vtk.vtkTubeFilter(); tube.SetInputData(bone_pd); tube.SetNumberOfSides(style.tube_sides)
+                tube = vtkTubeFilter(); tube.SetInputData(bone_pd); tube.SetNumberOfSides(style.tube_sides)
                 tube.SetRadius(style.bone_radius[part] * scale); tube.CappingOn()
-                plotter.add_mesh(tube, color=blend_color(style.part_colors[part], fade), smooth_shading=True)
+                add_shaded(plotter, tube, blend_color(style.part_colors[part], fade))   # the tube filter makes normals
             if joint_pd is not None:
-                sphere = vtk.vtkSphereSource(); sphere.SetRadius(style.joint_radius[part] * scale)
+                sphere = vtkSphereSource(); sphere.SetRadius(style.joint_radius[part] * scale)
                 sphere.SetThetaResolution(style.sphere_resolution); sphere.SetPhiResolution(max(style.sphere_resolution - 2, 4))
-                glyph = vtk.vtkGlyph3D(); glyph.SetInputData(joint_pd); glyph.SetSourceConnection(sphere.GetOutputPort())
+                glyph = vtkGlyph3D(); glyph.SetInputData(joint_pd); glyph.SetSourceConnection(sphere.GetOutputPort())
                 glyph.ScalingOff()
-                plotter.add_mesh(glyph, color=blend_color(style.joint_colors[part], fade), smooth_shading=True)
+                add_shaded(plotter, glyph, blend_color(style.joint_colors[part], fade))   # glyphs copy the sphere's normals
             self.polys.append((jids, joint_pd, bone_pd))
 
     def set_pose(self, pose: np.ndarray):
@@ -340,7 +349,7 @@ def render_frames(motions, frames=None, size=(480, 480), skeleton=None, **scene_
 class MannequinFigure:
     "The `.glb` mannequin of one track (`dms.gltf.skin_mannequin`) in three part colours; `set_pose` re-skins it."
     def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0, opacity: float = 1.0):
-        import vtk
+        from vtkmodules.vtkFiltersCore import vtkPolyDataNormals
         from dms.gltf import gltf_offsets, mannequin, skin_mannequin
         pv = offscreen_pyvista()
         if track.skeleton is None:
@@ -355,8 +364,8 @@ class MannequinFigure:
             if not len(tri): continue
             used = np.unique(tri)
             pd = pv.PolyData(V[used].copy(), faces=np.c_[np.full(len(tri), 3), np.searchsorted(used, tri)].ravel())
-            normals = vtk.vtkPolyDataNormals(); normals.SetInputData(pd); normals.SplittingOff()   # follow every pose
-            plotter.add_mesh(normals, color=blend_color(style.part_colors[part], fade), smooth_shading=True, opacity=opacity)
+            normals = vtkPolyDataNormals(); normals.SetInputData(pd); normals.SplittingOff()   # follow every pose
+            add_shaded(plotter, normals, blend_color(style.part_colors[part], fade)).prop.opacity = opacity
             self.polys.append((used, pd))
 
     def set_pose(self, pose: np.ndarray):

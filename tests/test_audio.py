@@ -380,3 +380,36 @@ def test_librosa_features_equal_librosa_calls_with_cached_filters(lib):
         with cached_cqt_filters(): pass                      # nested blocks keep the outer one's cache
         assert getattr(librosa.core.constantq, "__vqt_filter_fft") is not build
     assert getattr(librosa.core.constantq, "__vqt_filter_fft") is build
+
+
+# ---------------------------------------------------------------- speed: beat tracker port, content-keyed cache
+@pytest.mark.parametrize("bpm, seconds, seed, noise", [(120, 8, 0, 0.0), (95, 6, 3, 0.05), (160, 10, 5, 0.0), (70, 4, 9, 0.2)])
+def test_track_beats_equals_librosa(bpm, seconds, seed, noise):
+    import librosa, librosa.beat
+    from dms.audio import track_beats
+    x = synth_beat_track(bpm=bpm, seconds=seconds, sample_rate=22050, seed=seed)
+    x = x + np.random.default_rng(seed).normal(0, noise, len(x)).astype(np.float32)
+    y, sr = prepare_wave(x, 22050, 15360)
+    env = librosa.onset.onset_strength(S=librosa.power_to_db(librosa.feature.melspectrogram(y=y, sr=sr, hop_length=512)),
+                                       sr=sr, hop_length=512)
+    for start_bpm, tightness in [(120.0, 100.0), (float(bpm), 100.0), (120.0, 20.0)]:
+        ref = librosa.beat.beat_track(onset_envelope=env, sr=sr, hop_length=512, start_bpm=start_bpm, tightness=tightness)[1]
+        assert np.array_equal(track_beats(env, sr, 512, start_bpm, tightness), ref), (start_bpm, tightness)
+
+
+def test_pipeline_audio_cache_equals_uncached(lib, tmp_path, monkeypatch):
+    from dms.audio import cached_features_with_mask, audio_cache_key
+    x = synth_beat_track(bpm=120, seconds=3.0, sample_rate=22050)
+    ref = lib.features_with_mask(x, 22050, 96)
+    a = cached_features_with_mask(lib, x, 22050, 96, tmp_path)
+    monkeypatch.setattr(LibrosaFeatures, "compute", lambda *a, **k: (_ for _ in ()).throw(AssertionError("recomputed")))
+    b = cached_features_with_mask(lib, x, 22050, 96, tmp_path)        # from disk: compute is not called
+    for got in (a, b): assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
+    y = x.copy(); y[1000] += 1e-4
+    assert audio_cache_key(lib, y, 22050, 96) != audio_cache_key(lib, x, 22050, 96)
+    with pytest.raises(AssertionError, match="recomputed"):            # changed audio: computed afresh
+        cached_features_with_mask(lib, y, 22050, 96, tmp_path)
+    (bad := next(tmp_path.glob("librosa-*.npy"))).write_bytes(b"not an array")
+    monkeypatch.undo()
+    c = cached_features_with_mask(lib, x, 22050, 96, tmp_path)        # an unreadable file is recomputed
+    assert np.array_equal(c[0], ref[0])

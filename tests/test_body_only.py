@@ -119,6 +119,35 @@ def test_train_all_writes_a_body_only_pipeline(trained):
     assert info["parts"]["global"]["skipped"] and set(info["parts"]) == {"tokenizer", "global", "generator", "evaluator"}
 
 
+def test_train_all_normalizes_with_the_release_mean_std(trained):
+    "The tokenizer is trained on, and saves, HumanML3D's own Mean.npy/Std.npy (as MoMask, T2M-GPT), not split statistics."
+    from dms.representation import Normalizer
+    data, root = trained
+    norm = Normalizer.load(root / "tokenizer" / "normalizer_body.npz")
+    np.testing.assert_array_equal(norm.mean, np.load(data / "Mean.npy").astype(np.float32))
+    np.testing.assert_array_equal(norm.std, np.load(data / "Std.npy").astype(np.float32))
+    info = json.loads((root / "pipeline.json").read_text())
+    assert info["parts"]["tokenizer"]["data"] == f"humanml3d:{data}"
+
+
+def test_mean_std_are_read_from_the_folder_or_fitted_with_a_warning(tmp_path, caplog):
+    from dms.recipes import body_only_normalizer, load_dataset
+    data, _ = write_fixture_dataset("humanml3d", tmp_path / "HumanML3D", n=4)
+    recs = load_dataset(f"humanml3d:{data}", "train")
+    norm, what = body_only_normalizer(recs)
+    assert what == f"{data}/Mean.npy, Std.npy"
+    np.testing.assert_array_equal(norm.parts["body"].std, np.load(data / "Std.npy").astype(np.float32))
+    x = recs[0].features[None]
+    np.testing.assert_allclose(norm.normalize(x)["body"], (x - np.load(data / "Mean.npy")) / np.load(data / "Std.npy"), atol=1e-5)
+    (data / "Std.npy").unlink()
+    with caplog.at_level("WARNING", logger="dms.recipes"):
+        assert body_only_normalizer(recs) == (None, "training split")
+    assert "has no Mean.npy/Std.npy" in caplog.text and str(data) in caplog.text
+    np.save(data / "Std.npy", np.ones(251, np.float32))                     # KIT-ML's width: one clear error
+    with pytest.raises(ValueError, match=r"Std\.npy must have shape \(263\)"):
+        body_only_normalizer(recs)
+
+
 def test_generate_from_a_body_only_pipeline(trained, tmp_path, capsys):
     _, root = trained
     out = tmp_path / "x.npy"
@@ -146,3 +175,18 @@ def test_evaluate_a_body_only_pipeline(trained, capsys):
                  "--max-texts", "8", "--steps", "2", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "FID" in out and "real" in out
+
+
+def test_evaluate_a_body_only_pipeline_with_the_t2m_evaluator(trained, tmp_path, capsys):
+    "`dms evaluate --evaluator t2m:DIR` on a fixture with the evaluator's real key names (small sizes, made-up numbers)."
+    from dms.t2m_eval import T2MConfig, write_t2m_fixture
+    data, root = trained
+    t2m = write_t2m_fixture(tmp_path / "T2M-GPT", T2MConfig(movement_hidden=16, movement_dim=8, motion_hidden=12,
+                                                             word_dim=10, text_hidden=12, embed_dim=6))
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", "--checkpoint", str(root), "--data", f"humanml3d:{data}", "--evaluator", f"t2m:{t2m}",
+                 "--repeats", "1", "--max-texts", "8", "--steps", "2", "--out", str(out), "--quiet"]) == 0
+    assert "FID" in capsys.readouterr().out
+    res = json.loads(out.read_text())
+    assert res["notes"]["evaluator"] == f"t2m:{t2m}" and res["notes"]["cases"] == 6      # the 3 test motions + 3 segments
+    assert np.isfinite(res["rows"]["dms"]["fid"]["mean"]) and res["rows"]["real"]["fid"]["mean"] == pytest.approx(0, abs=1e-9)

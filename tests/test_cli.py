@@ -131,3 +131,18 @@ def test_evaluate_a_trained_folder(trained, tmp_path, capsys):
                "--quiet", "--out", out) == 0
     table = json.loads(out.read_text())
     assert table and "FID" in capsys.readouterr().out
+
+
+def test_pipeline_caches_give_the_same_motion(beat_wav, tmp_path):
+    # dms demo's second run reads the caption and the audio features from the caches: the motion must not change
+    kw = dict(text="a person dances to the beat", audio=str(beat_wav), seconds=2.0, seed=0, steps=4)
+    ref = DMS.from_pretrained(cache=False)(**kw).positions
+    first = DMS.from_pretrained(cache=tmp_path / "c")(**kw).positions
+    pipe = DMS.from_pretrained(cache=tmp_path / "c")
+    again = pipe(**kw).positions
+    assert pipe.text_encoder.encoder._encoder is None                   # the caption came from disk: MiniLM never loaded
+    assert len(list((tmp_path / "c" / "audio").glob("*.npy"))) == 1
+    assert len(list((tmp_path / "c" / "text").glob("*.safetensors"))) == 1
+    assert np.array_equal(ref, first) and np.array_equal(first, again)
+    other = DMS.from_pretrained(cache=tmp_path / "c")(**{**kw, "text": "a person waves"}).positions
+    assert len(list((tmp_path / "c" / "text").glob("*.safetensors"))) == 2 and not np.array_equal(other, ref)

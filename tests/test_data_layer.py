@@ -66,6 +66,8 @@ def test_every_trainer_returns_one_shape(tmp_path):
     tok = train_tokenizer(clips, "tiny", steps=2, batch_size=4, window=32, progress=False, kmeans_iters=2)
     glo = train_global(clips, "tiny", steps=2, batch_size=4, window=32, progress=False)
     tw = token_windows(clips, tok.model, _te(), window=8, min_len=4)
+    from dms.windows import WindowDataset
+    assert type(tw) is WindowDataset and tw.unit == "tokens"                     # the generator reads the one window dataset
     gen = train_generator(tw, "tiny", steps=2, batch_size=4, progress=False)
     ev = train_evaluator(clips, evaluator_config("tiny", min_frames=20, max_frames=60), steps=2, batch_size=4,
                          text_encoder=_te(), progress=False)
@@ -144,3 +146,80 @@ def test_evaluate_a_folder_trained_on_an_audio_format(tmp_path, capsys, fmt):
     assert main(["evaluate", "--checkpoint", str(root), "--data", f"{fmt}:{data}", *body, "--repeats", "1",
                  "--max-texts", "8", "--steps", "2", "--quiet"]) == 0, capsys.readouterr().err
     assert "FID" in capsys.readouterr().out
+
+
+def _feature_shards(root, n_clips, frames=300, seed=0):
+    "A `write_motion_shards`-layout folder of random gpvc features (no featurizing: the test is about reading)."
+    from dms.shards import ShardWriter
+    rng = np.random.default_rng(seed)
+    meta = dict(content=D.SHARD_CONTENT, codes="gpvc", skeleton="smplx52", fps=30.0, audio_dim=0, audio=None)
+    with ShardWriter(root, shard_mb=16, meta=meta) as w:
+        for i in range(n_clips):
+            w.add({"features": rng.standard_normal((frames, 317)).astype(np.float32)}, captions=[f"motion {i % 7}"], name=f"c{i}")
+    return D.ShardMotionDataset(root)
+
+
+def test_shards_train_with_flat_memory(tmp_path, monkeypatch):
+    "Reading a shard folder the way every trainer does allocates a bounded amount, not the dataset (issue 14)."
+    import tracemalloc
+    from dms.vqvae import PartNormalizer
+    from dms.evaluator import clip_items, body_features
+    ds = _feature_shards(tmp_path / "s", n_clips=110)                       # 110 x 300 x 317 float32 = 41.8 MB
+    size = sum(ds.features(i).nbytes for i in range(len(ds)))
+    bound = 2e6
+    assert size > 20 * bound
+    monkeypatch.setattr(D, "STATS_FRAMES", 200)                                # statistics from a bounded sample
+    PartNormalizer.fit(D.stats_sample([ds.features(0)]), "gpvc", "smplx52")     # warm up imports and caches
+    tracemalloc.start()
+    try:
+        feats, names = D.clip_features(ds)                                     # the tokenizer's and global predictor's start
+        norm = PartNormalizer.fit(D.stats_sample(feats), "gpvc", "smplx52")
+        for b in ds.subset(range(0, 100)).windows(64).random_batches(4, 30, seed=0)(0): assert b.shape == (4, 64, 317)
+        wd = ds.windows(64, 32)
+        for k in range(0, len(wd), 7): wd[k]
+        items = clip_items(ds)                                                 # the evaluator's start
+        body = np.concatenate([body_features(f) for f in D.stats_sample([f for _, f, _ in items])])
+        cur, peak = tracemalloc.get_traced_memory()
+    finally: tracemalloc.stop()
+    assert len(names) == 110 and body.shape[1] == 137 and norm.parts["body"].mean.shape == (137,)
+    assert peak < bound, f"reading a {size / 1e6:.1f} MB shard folder allocated {peak / 1e6:.2f} MB (bound {bound / 1e6:.1f} MB)"
+
+
+def test_prepared_shards_train_exactly_as_the_records(tmp_path):
+    "`dms prepare` featurizes once; training from the memory-mapped folder gives the same batches and losses as from records."
+    from dms.recipes import training_data, load_dataset
+    from dms.tokenizer_training import train_tokenizer
+    clips = [procedural_clip(k, seed=s, seconds=3.0) for k in ("walk", "wave") for s in range(2)]
+    (tmp_path / "s").mkdir()
+    sm = D.write_motion_shards(clips, tmp_path / "s" / "train", audio_features=None, cache=False)
+    assert isinstance(training_data(f"shards:{tmp_path / 's'}"), D.ShardMotionDataset)
+    recs = load_dataset(f"shards:{tmp_path / 's'}")
+    assert all(isinstance(r, Record) and np.array_equal(r.positions, c.positions) for r, c in zip(recs, clips))
+    mem = D.MotionDataset(clips, audio_features=None, cache=False)
+    for i in range(len(clips)): np.testing.assert_array_equal(sm.features(i), mem.features(i))
+    kw = dict(steps=3, batch_size=4, window=32, progress=False, kmeans_iters=2, val_fraction=0.0)
+    a, b = train_tokenizer(clips, "tiny", **kw), train_tokenizer(sm, "tiny", **kw)
+    assert [r.get("loss") for r in a.history] == [r.get("loss") for r in b.history]
+    wa, wb = mem.windows(32, 16, seed=2), sm.windows(32, 16, seed=2)
+    assert len(wa) == len(wb) and all(torch.equal(wa[k]["features"], wb[k]["features"]) and wa[k]["text"] == wb[k]["text"]
+                                      for k in range(len(wa)))
+
+
+def test_shard_dataset_bad_input(tmp_path):
+    from dms.shards import write_clips
+    write_clips(tmp_path / "old", [Clip("a", procedural_clip("walk", seconds=1.0).positions, "walk")], {"positions": lambda c: c.positions})
+    assert not D.is_motion_shards(tmp_path / "old")
+    with pytest.raises(ValueError, match="holds no featurized motion"): D.ShardMotionDataset(tmp_path / "old")
+    ds = _feature_shards(tmp_path / "s", 2, frames=10)
+    with pytest.raises(ValueError, match="no positions"): ds.with_codes("gpv")
+    with pytest.raises(ValueError, match="expected 't2m22'"): D.ShardMotionDataset(tmp_path / "s", skeleton="t2m22")
+    with pytest.raises(IndexError, match="out of range"): ds.features(2)
+
+
+def test_record_windows_is_the_window_dataset():
+    "The loaders' `RecordWindows` is a deprecated `WindowDataset`: the same window starts and text."
+    from dms.loaders import RecordWindows
+    r = Record("r", ["hello there"], 30.0, procedural_clip("walk", seconds=3.0).positions, words=[(0.0, 0.5, "hi"), (2.0, 2.5, "bye")])
+    with pytest.warns(DeprecationWarning, match="0.3"): w = RecordWindows([r], 30, 30)
+    assert isinstance(w, D.WindowDataset) and [k[:2] for k in w.index] == [(0, 0), (0, 30), (0, 60), (0, 61)]
+    assert [w[k]["text"] for k in range(3)] == ["hi", "hello there", "bye"]

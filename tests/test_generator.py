@@ -1,12 +1,14 @@
 "Integration, bad-input and property tests for dms.generator and dms.generator_training (issue 6)."
 import math
+import numpy as np
 from dataclasses import replace
 import pytest
 import torch
 from hypothesis import given, settings, strategies as st
 from dms.generator import (GeneratorConfig, MotionGenerator, generator_config, mlm_loss, cosine_mask, binary_auc,
                            save_generator, load_generator, CrossAttention)
-from dms.generator_training import TokenWindows, collate_tokens, evaluate_generator, train_generator
+from dms.generator_training import TokenClips, TokenWindows, collate_tokens, evaluate_generator, train_generator
+from dms.windows import WindowDataset
 
 torch.set_num_threads(1)
 CFG = GeneratorConfig.tiny(codebook_sizes=(16, 16, 16), text_dim=8, audio_dim=4, dropout=0.0)
@@ -218,7 +220,16 @@ def _windows(num, seed=0):
         body = torch.randint(0, 16, (n,), generator=g)
         items.append(dict(tokens=torch.stack([body, body, (body + 1) % 16], -1), text=torch.randn(3, 8, generator=g),
                           text_mask=torch.ones(3, dtype=torch.bool), audio=None if i % 2 else torch.randn(4 * n, 4, generator=g), group=i))
-    return TokenWindows(items, (16, 16, 16), text_dim=8, audio_dim=4)
+    return _token_dataset(items)
+
+
+def _token_dataset(items, text_dim=8, audio_dim=4):
+    "One token window per item dict: a `WindowDataset` over `TokenClips`, the one window dataset."
+    src = TokenClips([it["tokens"] for it in items], (16, 16, 16), groups=[it["group"] for it in items],
+                     captions=[[] if it.get("text") is None else [(it["text"], it["text_mask"])] for it in items],
+                     audio=[it.get("audio") for it in items], audio_valid=[it.get("audio_mask") for it in items],
+                     text_dim=text_dim, audio_dim=audio_dim)
+    return WindowDataset(src, length=max(len(it["tokens"]) for it in items), min_len=1, draw_text=False)
 
 
 def test_train_generator_learns_structure(tmp_path):
@@ -231,8 +242,34 @@ def test_train_generator_learns_structure(tmp_path):
 
 
 def test_collate_rejects_bad_items():
-    with pytest.raises(ValueError, match="tokens must be"): TokenWindows([dict(tokens=torch.zeros(5, 2, dtype=torch.long))], (16, 16, 16))
-    with pytest.raises(ValueError, match="at least one"): TokenWindows([], (16, 16, 16))
+    with pytest.raises(ValueError, match="tokens must be"): TokenClips([torch.zeros(5, 2, dtype=torch.long)], (16, 16, 16))
+    with pytest.raises(ValueError, match="at least one"): TokenClips([], (16, 16, 16))
+    with pytest.raises(ValueError, match="WindowDataset of token windows"):        # a window dataset of features is not one
+        train_generator(WindowDataset(_Frames(), length=4), "tiny", steps=1, progress=False)
+
+
+class _Frames:   # a featurized source: frame windows, not token windows
+    fps, dim, audio_dim = 30.0, 3, 1
+    def __len__(self): return 1
+    def frames(self, i): return 8
+    def features(self, i): return np.zeros((8, 3), np.float32)
+    def audio(self, i): return np.zeros((8, 1), np.float32), False
+    def name(self, i): return "c"
+    def captions(self, i): return ["x"]
+    def words(self, i): return []
+
+
+def test_token_windows_alias_is_the_window_dataset(tmp_path):
+    "The deprecated `TokenWindows(items)` warns, is a `WindowDataset`, and trains exactly as the one dataset does."
+    items = [dict(tokens=torch.randint(0, 16, (int(n), 3), generator=torch.Generator().manual_seed(n)), text=torch.randn(2, 8),
+                  text_mask=torch.ones(2, dtype=torch.bool), audio=torch.randn(4 * int(n), 4), group=n % 3) for n in range(6, 14)]
+    with pytest.warns(DeprecationWarning, match="goes in 0.3"): old = TokenWindows(items, (16, 16, 16), text_dim=8, audio_dim=4)
+    new = _token_dataset(items)
+    assert isinstance(old, WindowDataset) and len(old) == len(new) == len(items)
+    for k in range(len(items)):
+        for key in ("tokens", "text", "audio"): assert torch.equal(old.draw(k, 2, 1)[key], new.draw(k, 2, 1)[key])
+    a, b = (train_generator(d, "tiny", steps=3, batch_size=4, progress=False).history for d in (old, new))
+    assert [r.get("loss") for r in a] == [r.get("loss") for r in b]
 
 
 # --- the audio path (issue 15 item 3) ---
@@ -342,7 +379,7 @@ def test_captions_drawn_afresh_each_epoch():
                               __getitem__=lambda s, i: dict(features=np.zeros((40, 9), np.float32), audio=None,
                                                             has_audio=False, captions=caps, name="clip")))()
     tw = token_windows(data, _Tok(), _Enc(), window=30)
-    assert len(tw) == 1
+    assert len(tw) == 1 and isinstance(tw, WindowDataset) and tw.unit == "tokens"      # the one window dataset
     seen = lambda seed: [int(bt["text"][0, 0, 0]) for e in range(12) for bt in token_batches(tw, 1, CFG.pad_id, seed=seed, epoch=e)]
     assert set(seen(0)) == {1, 2, 3, 4}
     assert seen(0) == seen(0) and seen(0) != seen(3)
@@ -353,7 +390,7 @@ def test_train_generator_fits_and_saves_audio_stats(tmp_path):
     items = [dict(tokens=torch.randint(0, 16, (8, 3), generator=g), text=None, text_mask=None,
                   audio=torch.randn(32, 4, generator=g) * 90 + 40, audio_mask=torch.arange(32) < 28, group=i) for i in range(8)]
     items[0]["audio"][28:] = 1e6                      # past the track's end: must not count
-    tw = TokenWindows(items, (16, 16, 16), text_dim=8, audio_dim=4)
+    tw = _token_dataset(items)
     res = train_generator(tw, "tiny", out_dir=tmp_path, steps=2, batch_size=4, progress=False)
     m = load_generator(tmp_path)
     frames = torch.cat([it["audio"][:28] for it in items])
@@ -370,3 +407,31 @@ def test_sampling_reads_nan_frames_as_missing_audio(model):
     a = sample(model, 6, audio=tail, steps=3, seed=1)
     torch.testing.assert_close(a, sample(model, 6, audio=aud[:, :16], steps=3, seed=1))
     assert ((a >= 0) & (a < 16)).all()
+
+
+# ---- issue 16: `infer` (the decoding pass) gives `run`'s numbers bit for bit ----
+from dms.generator import Context as _Context
+
+
+@pytest.mark.parametrize("over", [dict(), dict(spatial=False), dict(codebook_sizes=(24,)), dict(text_pooled=True),
+                                  dict(depth=4, film_every=2)])
+def test_infer_equals_run_bit_for_bit(over):
+    torch.manual_seed(3)
+    cfg = GeneratorConfig.tiny(**{**dict(codebook_sizes=(32, 16, 16), text_dim=8, audio_dim=4), **over})
+    m = MotionGenerator(cfg).eval()
+    K, g = cfg.num_streams, torch.Generator().manual_seed(1)
+    toks = torch.randint(0, 16, (2, 9, K), generator=g)
+    padded = toks.clone(); padded[0, 6:] = cfg.pad_id
+    masked = toks.clone(); masked[:, ::2] = cfg.mask_id
+    text, audio = torch.randn(2, 5, 8, generator=g), torch.randn(2, 36, 4, generator=g)
+    with torch.inference_mode():
+        for net in (m, m.to(torch.bfloat16) if over == {} else m):
+            ctx_c = net.condition(9, 2, text, torch.ones(2, 5, dtype=torch.bool), audio)
+            ctx = _Context.cat([ctx_c, net.condition(9, 2)])
+            for t, c in ((toks, ctx_c), (padded, ctx_c), (torch.cat([masked, masked]), ctx)):
+                lg, cr = net.run(t, c)
+                assert torch.equal(net.infer(t, c, "logits"), lg) and torch.equal(net.infer(t, c, "critic"), cr)
+                both = net.infer(t, c)
+                assert torch.equal(both[0], lg) and torch.equal(both[1], cr)
+    with pytest.raises(ValueError, match="head must be"): m.float().infer(toks, ctx_c, "crit")
+    with pytest.raises(ValueError, match="eval mode"): m.train().infer(toks, ctx_c)

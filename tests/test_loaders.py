@@ -258,3 +258,21 @@ def test_audio_path_kept_without_loading_audio(tmp_path):
     root, model, _ = fixture(tmp_path, "beat2", n=2)
     r = load_beat2(root, None, body_model=model, audio=False)[0]
     assert r.audio is None and r.audio_path.endswith(f"wave16k/{r.name}.wav")
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
+def test_the_all_split_is_train_val_test_each_once(tmp_path, fmt):
+    "`load_dataset(spec, 'all')`: the union of the dataset's train, val and test motions, none twice, for every format."
+    from dms.recipes import load_dataset
+    root, model, kind = fixture(tmp_path, fmt, n=5)
+    quiet = {"audio": False} if kind in ("aistpp", "beat", "beat2") else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")                       # formats without split files: a seeded split
+        names = [c.name for c in load_dataset(f"{kind}:{root}", "all", body_model=model)]
+        parts = {}
+        for s in ("train", "val", "test"):
+            try: parts[s] = {r.name for r in load_records(kind, root, split=s, body_model=model, **quiet)}
+            except ValueError: parts[s] = set()               # a split the release does not have (BEAT2: no val rows)
+    assert len(names) == len(set(names))                      # nothing twice (the HumanML3D fixture's val = test)
+    assert set(names) == parts["train"] | parts["val"] | parts["test"]
+    assert parts["train"] and parts["test"] and set(names) > parts["train"]

@@ -48,17 +48,16 @@ def test_critic_and_confidence_remasking_both_run(model, cond, use_critic):
 
 
 def test_critic_decides_remasking(model, cond, monkeypatch):
-    "With the critic, the re-masked tokens are the ones it scores lowest (forced here by a patched critic)."
+    "Each step: one guided pass for the logits, then one critic pass that computes only the critic head."
     calls = []
-    orig = MotionGenerator.run
-    def run(self, tokens, ctx, valid=None):
-        logits, critic = orig(self, tokens, ctx, valid)
-        calls.append(tokens.shape[0])
-        return logits, critic
-    monkeypatch.setattr(MotionGenerator, "run", run)
+    orig = MotionGenerator.infer
+    def infer(self, tokens, ctx, head="both", trunk=None):
+        calls.append((tokens.shape[0], head))
+        return orig(self, tokens, ctx, head, trunk)
+    monkeypatch.setattr(MotionGenerator, "infer", infer)
     sample(model, 8, steps=4, **cond)
     # guided passes carry cond + uncond (2b = 4) in ONE forward; critic passes only the conditional batch (b = 2)
-    assert calls == [4, 2, 4, 2, 4, 2, 4]
+    assert calls == [(4, "logits"), (2, "critic")] * 3 + [(4, "logits")]
 
 
 def test_text_kv_computed_once_per_sample(model, cond, monkeypatch):
@@ -331,3 +330,22 @@ def test_pipeline_takes_a_sample_config():
     assert a.conditions["tokens"] == b.conditions["tokens"] == c.conditions["tokens"]
     assert (a.conditions["steps"], a.conditions["guidance"]) == (3, 2.0)
     with pytest.raises(ValueError, match="steps must be >= 1"): pipe(text="a person walks", seconds=2.0, steps=0)
+
+
+def test_fast_path_gives_the_plain_loops_tokens_in_bf16(model, cond):
+    "The bfloat16 copy too: `infer` on it gives `run`'s numbers on it, so the plain loop's tokens."
+    with torch.inference_mode():
+        ref = _plain_sample(bf16_copy(model), 10, cond["text"], cond["text_mask"], cond["audio"], 5, seed=2)
+    assert torch.equal(sample(model, 10, steps=5, seed=2, bf16=True, **cond), ref)
+
+
+def test_compile_setting_routes_the_passes_through_the_compiled_trunk(model, cond, monkeypatch):
+    "`compile=True` hands `infer` the compiled trunk (here a stand-in, so the test does not spend a minute compiling)."
+    from dms.generator import infer_trunk
+    used = []
+    def trunk(*a): used.append(a[7]); return infer_trunk(*a)
+    monkeypatch.setattr(S, "compiled_trunk", lambda: trunk)
+    out = sample(model, 10, steps=4, seed=3, compile=True, **cond)
+    assert used == ["logits", "critic"] * 3 + ["logits"]
+    assert torch.equal(out, sample(model, 10, steps=4, seed=3, **cond))
+    assert SampleConfig(compile=True).network_passes == SampleConfig().network_passes

@@ -8,6 +8,13 @@ from dms.shards import ShardDataset, ShardWindows, ShardWriter, write_clips
 from dms.train import TrainConfig, fit
 
 torch.set_num_threads(1)
+# ShardWindows is deprecated (goes in 0.3: trainers read dms.windows.WindowDataset); these tests keep the old class honest
+pytestmark = pytest.mark.filterwarnings("ignore:dms.shards.ShardWindows goes in 0.3:DeprecationWarning")
+
+
+def test_shard_windows_is_deprecated_for_the_one_window_dataset(tmp_path):
+    ds = _write(tmp_path / "ds", _clips([16, 20]))
+    with pytest.warns(DeprecationWarning, match="one window dataset, dms.windows.WindowDataset"): ShardWindows(ds, window=16)
 
 
 def _clips(lengths, d=3, seed=0):

@@ -9,7 +9,7 @@ from dms.fixtures import write_fixture_dataset
 from dms.harness import evaluate
 from dms.loaders import load_humanml3d
 from dms.representation import humanml3d_features, synthetic_walk
-from dms.t2m_eval import T2M_FILES, T2MConfig, find_t2m_files, load_t2m_evaluator, write_t2m_fixture
+from dms.t2m_eval import T2M_FILES, T2MConfig, find_t2m_files, load_t2m_evaluator, random_crop, write_t2m_fixture
 
 torch.set_num_threads(1)
 TINY = T2MConfig(movement_hidden=16, movement_dim=8, motion_hidden=12, word_dim=10, text_hidden=12, embed_dim=6)
@@ -150,17 +150,76 @@ def test_captions_from_a_humanml3d_folder(tmp_path, h3d):
     assert p.shape[1:] == (22, 3)
 
 
+def test_motion_is_normalised_with_the_evaluators_own_statistics(tmp_path, h3d):
+    "meta/mean.npy, std.npy of the checkpoint folder, not the dataset's Mean.npy/Std.npy; zero padding to 196 frames."
+    root = write_t2m_fixture(tmp_path / "x", TINY)
+    ev = load_t2m_evaluator(root)
+    meta = root / "checkpoints/t2m/Comp_v6_KLD005/meta"
+    mean, std = np.load(meta / "mean.npy"), np.load(meta / "std.npy")
+    assert not np.allclose(mean, np.load(h3d / "Mean.npy"))              # the two sets of statistics differ here
+    f = _feats(2)[1]                                                     # 66 frames -> 64 read, 16 movement steps
+    x = np.zeros((1, 196, 263), np.float32); x[0, :64] = (f[:64] - mean) / std
+    with torch.no_grad():
+        want = ev.motion_encoder(ev.movement_encoder(torch.from_numpy(x[..., :-4])), [16]).numpy()
+    np.testing.assert_allclose(ev.embed_motion([f]), want, atol=1e-5)
+    np.save(meta / "mean.npy", mean + 1.0)                               # the evaluator's files are what it reads
+    assert not np.allclose(load_t2m_evaluator(root).embed_motion([f]), want, atol=1e-3)
+
+
+def test_random_crop_follows_guo_et_al():
+    "Length rounded down to a multiple of 4, one unit less with probability 1/3, uniform start (T2M-GPT dataset_TM_eval.py)."
+    rng = np.random.default_rng(0)
+    spans = [random_crop(L, rng) for L in (41, 90, 199) for _ in range(400)]
+    for (a, n), L in zip(spans, [L for L in (41, 90, 199) for _ in range(400)]):
+        assert n % 4 == 0 and n in (L // 4 * 4, L // 4 * 4 - 4) and 0 <= a <= L - n
+    short = np.mean([n < L // 4 * 4 for (_, n), L in zip(spans, [L for L in (41, 90, 199) for _ in range(400)])])
+    assert abs(short - 1 / 3) < 0.05
+    starts = {a for a, n in spans[400:800] if n == 88}
+    assert starts == {0, 1, 2}                                           # every start of a 90-frame motion's 88-crop
+    assert random_crop(7, np.random.default_rng(1))[1] == 4              # never an empty crop
+
+
+def test_embed_motion_with_a_crop_reads_that_crop(tmp_path):
+    ev = load_t2m_evaluator(write_t2m_fixture(tmp_path / "x", TINY))
+    feats = _feats(3)
+    got = ev.embed_motion(feats, crop=np.random.default_rng(7))
+    rng = np.random.default_rng(7)
+    cut = [f[a:a + n] for f in feats for a, n in [random_crop(len(f), rng)]]
+    np.testing.assert_allclose(got, ev.embed_motion(cut), atol=1e-5)
+    np.testing.assert_allclose(ev.embed_motion(feats, crop=np.random.default_rng(7)), got, atol=1e-6)   # seeded
+
+
 def test_harness_scores_in_the_t2m_space(tmp_path, h3d):
     "`dms.harness.evaluate` with the t2m evaluator: real motion played back as the generator scores like the real row."
     ev = load_t2m_evaluator(write_t2m_fixture(tmp_path / "x", TINY))
     recs = load_humanml3d(h3d, split=None)                           # every motion of the fixture (>= 3 clips)
     ev.read_pos_tags(recs)
     gen = lambda texts, audios, seconds, seed: [r.positions for r in recs]   # the harness asks in the clips' order
+    ev.crops_real_motion = False                                     # real motion from frame 0, like the generated
     table = evaluate(gen, recs, ev, repeats=2, progress=False)
     real, model = table.rows["real"], table.rows["model"]
     assert model["fid"][0] == pytest.approx(0.0, abs=1e-3)
     for k in ("r@1", "r@3", "mm_dist", "diversity"):
         assert model[k][0] == pytest.approx(real[k][0], abs=1e-4)
+
+
+def test_harness_recrops_the_real_motion_every_repetition(tmp_path, h3d):
+    "Guo et al.'s protocol: each repetition reads every real motion as a fresh random crop; generated motion is not cropped."
+    ev = load_t2m_evaluator(write_t2m_fixture(tmp_path / "x", TINY))
+    assert ev.crops_real_motion
+    recs = load_humanml3d(h3d, split=None)
+    ev.read_pos_tags(recs)
+    calls, embed = [], ev.embed_motion
+    def spy(feats, **kw):
+        calls.append(kw.get("crop")); return embed(feats, **kw)
+    ev.embed_motion = spy
+    gen = lambda texts, audios, seconds, seed: [r.positions for r in recs]
+    table = evaluate(gen, recs, ev, repeats=3, progress=False)
+    crops = [c for c in calls if c is not None]
+    assert len(crops) == 3 and len(calls) == 1 + 3 + 3                 # once uncropped, then per repetition: real crop + generated
+    assert table.notes["r_precision_batch"] == min(32, len(recs)) and table.notes["r_precision_shuffled"]
+    fid = table.rows["model"]["fid"][0]
+    assert 0.0 < fid < 1.0                                             # the same motions, read from other frames
 
 
 def test_dms_evaluate_with_the_t2m_evaluator(tmp_path_factory, h3d):

@@ -235,3 +235,36 @@ def test_tokenizer_without_pad_token(tiny):
     enc = HFTextEncoder(tiny["bert"].model, t2)
     tb = enc.encode(CAPS)
     assert tb.mask.sum(1).tolist() == [len(tok(c)["input_ids"]) for c in CAPS]
+
+
+# ---------------------------------------------------------------- lazy loading + caption cache on disk (dms demo)
+def test_cached_minilm_equals_eager_and_skips_loading(tmp_path):
+    from dms.text import cached_text_encoder, folder_fingerprint
+    mini = load_text_encoder("all-MiniLM-L6-v2")            # what DMS.from_pretrained loaded before the cache
+    lazy = cached_text_encoder("all-MiniLM-L6-v2", cache=tmp_path)
+    assert lazy.encoder._encoder is None and (lazy.name, lazy.dim, lazy.max_length) == (mini.name, mini.dim, mini.max_length)
+    for i, cap in enumerate(CAPS):                       # one caption at a time, as the pipeline encodes a prompt
+        got, ref = lazy.encode([cap]), mini.encode([cap])
+        assert torch.equal(got.mask, ref.mask) and torch.allclose(got.tokens, ref.tokens, atol=1e-6)
+        assert torch.allclose(got.pooled, ref.pooled, atol=1e-6)
+    again = cached_text_encoder("minilm", cache=tmp_path)   # a second process: from disk, the model never loads
+    out = again.encode(CAPS[:1])
+    assert again.encoder._encoder is None and again.misses == 0
+    assert torch.allclose(out.tokens, mini.encode(CAPS[:1]).tokens, atol=1e-6)
+    assert folder_fingerprint(minilm_dir()) == again.fingerprint
+
+
+def test_cached_encoder_key_follows_the_model_folder(tiny, tmp_path):
+    from dms.text import cached_text_encoder
+    src = tmp_path / "bert"; tiny["bert"].model.save_pretrained(src); tiny["bert"].tokenizer.save_pretrained(src)
+    a = cached_text_encoder(src, cache=tmp_path / "c"); a.encode(CAPS)
+    torch.manual_seed(1)
+    other = tiny_text_encoder("bert", dim=16); other.model.save_pretrained(src)      # new weights, same folder
+    b = cached_text_encoder(src, cache=tmp_path / "c")
+    assert b.fingerprint != a.fingerprint
+    got = b.encode(CAPS)
+    assert b.misses == len(CAPS) and torch.allclose(got.pooled, other.encode(CAPS).pooled, atol=1e-5)
+    with pytest.raises(ValueError, match="no d_model or hidden_size"):
+        bad = tmp_path / "bad"; bad.mkdir(); (bad / "config.json").write_text("{}")
+        cached_text_encoder(bad, cache=tmp_path / "c")
+    assert isinstance(cached_text_encoder(src, cache=False), HFTextEncoder)
