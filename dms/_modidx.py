@@ -215,6 +215,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
             'dms.core': { 'dms.core._check_shape': ('core.html#_check_shape', 'dms/core.py'),
                           'dms.core._umask': ('core.html#_umask', 'dms/core.py'),
                           'dms.core.atomic_write': ('core.html#atomic_write', 'dms/core.py'),
+                          'dms.core.cache_dir': ('core.html#cache_dir', 'dms/core.py'),
                           'dms.core.check_array': ('core.html#check_array', 'dms/core.py'),
                           'dms.core.check_tensor': ('core.html#check_tensor', 'dms/core.py'),
                           'dms.core.get_logger': ('core.html#get_logger', 'dms/core.py'),

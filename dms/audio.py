@@ -13,7 +13,7 @@ import soundfile as sf
 import soxr
 import torch
 from fastcore.basics import patch
-from .core import check_array, get_logger, atomic_write, module_device
+from .core import check_array, get_logger, atomic_write, module_device, cache_dir
 
 _log = get_logger("audio")
 FPS = 30.0  # the motion frame rate every feature is delivered at
@@ -291,11 +291,7 @@ AUDIO_CACHE_VERSION = "dms-audio/1"   # part of every key: bump it when the stor
 
 def audio_cache_dir(cache=None) -> Path | None:
     "The audio-feature cache folder: `cache`, else `$DMS_CACHE/audio`, else `~/.cache/dms/audio`; None for `cache=False`."
-    if cache is False: return None
-    if cache is None:
-        base = os.environ.get("DMS_CACHE")
-        cache = Path(base) / "audio" if base else Path.home() / ".cache" / "dms" / "audio"
-    return Path(cache)
+    return cache_dir("audio", cache)
 
 def _code_version(module: str) -> str:
     "The source of `module` and the versions of the libraries behind the features (read without importing them)."

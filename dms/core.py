@@ -11,7 +11,7 @@ import torch
 
 # %% auto #0
 __all__ = ['seed_everything', 'pick_device', 'module_device', 'check_array', 'check_tensor', 'to_numpy', 'atomic_write',
-           'get_logger', 'pretrained_path']
+           'get_logger', 'pretrained_path', 'cache_dir']
 
 # %% ../nbs/00_core.ipynb #3f355e69
 def seed_everything(seed: int) -> torch.Generator:
@@ -113,3 +113,12 @@ def pretrained_path(*parts: str) -> Path:
     "A path inside the bundled models folder `dms/pretrained/` (the one place that knows where it is)."
     from importlib.resources import files
     return Path(str(files("dms"))).joinpath("pretrained", *parts)
+
+# %% ../nbs/00_core.ipynb #d1c02085
+def cache_dir(kind: str, cache=None) -> Path | None:
+    "The folder of one disk cache: `cache`, else `$DMS_CACHE/<kind>`, else `~/.cache/dms/<kind>`; None for `cache=False`."
+    if cache is False: return None
+    if cache is None:
+        base = os.environ.get("DMS_CACHE")
+        cache = Path(base) / kind if base else Path.home() / ".cache" / "dms" / kind
+    return Path(cache)

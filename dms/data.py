@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from fastcore.basics import patch
-from .core import get_logger
+from .core import get_logger, cache_dir
 # the record, the rest pose and the bundled set live in lower modules; re-exported so `from dms.data import ...` works
 from .record import NUM_JOINTS, Record, Clip, mirror_clip
 from .rest_pose import FINGER_ORDER, HAND_POSES, body_rest_offsets, finger_rotations
@@ -32,11 +32,7 @@ FEATURES_VERSION = "dms-features/1"   # part of every cache key; bump it when th
 
 def feature_cache_dir(cache=None) -> Path | None:
     "The folder of the feature cache: `cache`, else `$DMS_CACHE/features`, else `~/.cache/dms/features`; None for `cache=False`."
-    if cache is False: return None
-    if cache is None:
-        base = os.environ.get("DMS_CACHE")
-        cache = Path(base) / "features" if base else Path.home() / ".cache" / "dms" / "features"
-    return Path(cache)
+    return cache_dir("features", cache)
 
 _CODE_HASH = {}
 def _code_hash(module: str) -> str:

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 import inspect
 from safetensors.torch import load_file, save as st_save
-from .core import get_logger, atomic_write, pick_device, module_device
+from .core import get_logger, atomic_write, pick_device, module_device, cache_dir
 
 _log = get_logger("text")
 
@@ -363,11 +363,7 @@ class LazyTextEncoder(TextEncoder):
 # %% ../nbs/04_text.ipynb #04346b41
 def text_cache_dir(cache=None) -> Path | None:
     "The caption cache folder: `cache`, else `$DMS_CACHE/text`, else `~/.cache/dms/text`; None for `cache=False`."
-    if cache is False: return None
-    if cache is None:
-        base = os.environ.get("DMS_CACHE")
-        cache = Path(base) / "text" if base else Path.home() / ".cache" / "dms" / "text"
-    return Path(cache)
+    return cache_dir("text", cache)
 
 def cached_text_encoder(name_or_path: str | os.PathLike = "minilm", device=None, cache=None) -> TextEncoder:
     "`load_text_encoder`, except that a local folder's model loads only for captions not in the disk cache (`text_cache_dir`)."
