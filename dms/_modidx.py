@@ -1209,6 +1209,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                            'dms.vqvae.WholeBodyTokenizer.decode': ('vqvae.html#wholebodytokenizer.decode', 'dms/vqvae.py'),
                            'dms.vqvae.WholeBodyTokenizer.downsample': ('vqvae.html#wholebodytokenizer.downsample', 'dms/vqvae.py'),
                            'dms.vqvae.WholeBodyTokenizer.encode': ('vqvae.html#wholebodytokenizer.encode', 'dms/vqvae.py'),
+                           'dms.vqvae.WholeBodyTokenizer.foot_loss': ('vqvae.html#wholebodytokenizer.foot_loss', 'dms/vqvae.py'),
                            'dms.vqvae.WholeBodyTokenizer.fps': ('vqvae.html#wholebodytokenizer.fps', 'dms/vqvae.py'),
                            'dms.vqvae.WholeBodyTokenizer.from_config': ('vqvae.html#wholebodytokenizer.from_config', 'dms/vqvae.py'),
                            'dms.vqvae.WholeBodyTokenizer.load': ('vqvae.html#wholebodytokenizer.load', 'dms/vqvae.py'),

@@ -126,9 +126,11 @@ def _model_class(part: str):
 _DERIVED = {"input_dim", "codebook_sizes", "streams", "text_dim", "audio_dim", "data_version",
             "text_encoder"}  # set from data and parts
 
+_WHOLE = {"tokenizer": ("foot_weight",)}   # `TokenizerConfig` fields: set once for the whole tokenizer, not per VQ-VAE
+
 def model_keys(part: str) -> tuple:
     "Fields of `part`'s model config a recipe may set."
-    return tuple(f.name for f in fields(_model_class(part)) if f.name not in _DERIVED)
+    return tuple(f.name for f in fields(_model_class(part)) if f.name not in _DERIVED) + _WHOLE.get(part, ())
 
 # %% ../nbs/10b_recipes.ipynb #b9631eec
 def _trainer(part: str):

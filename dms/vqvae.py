@@ -389,8 +389,11 @@ class TokenizerConfig:
     codes: str = "gpvc"                 # feature letter codes of the full vector
     skeleton: str = "smplx52"           # skeleton of the features; its parts with joints are the token streams
     keep_root_xz: bool = False          # True: the body stream keeps the root xz velocity and no global predictor is needed
+    foot_weight: float = 0.0            # weight of the foot-velocity loss (`WholeBodyTokenizer.foot_loss`); 0: off (0.1.0)
 
     def __post_init__(self):
+        if not (isinstance(self.foot_weight, (int, float)) and math.isfinite(self.foot_weight) and self.foot_weight >= 0):
+            raise ValueError(f"foot_weight must be a finite number >= 0, got {self.foot_weight!r}")
         want = stream_names(self.skeleton)
         bad = [p for p in PARTS if (getattr(self, p) is not None) != (p in want)]
         if bad: raise ValueError(f"TokenizerConfig on {self.skeleton!r} needs a VQConfig for each of {want} and None "
@@ -405,21 +408,22 @@ class TokenizerConfig:
 BODY_ONLY = dict(codes="gprvc", skeleton="t2m22", keep_root_xz=True)
 
 def tokenizer_config(preset: str = "tiny", codes: str = "gpvc", skeleton: str = "smplx52", keep_root_xz: bool = False,
-                     **overrides) -> TokenizerConfig:
+                     foot_weight: float = 0.0, **overrides) -> TokenizerConfig:
     "One part config of `preset` per token stream of the layout, each with `overrides` (e.g. `affine=False`)."
     lay = dict(codes=codes, skeleton=skeleton, keep_root_xz=keep_root_xz)
-    return TokenizerConfig(**{p: vq_config(preset, p, **lay, **overrides) for p in stream_names(skeleton)}, **lay)
+    return TokenizerConfig(**{p: vq_config(preset, p, **lay, **overrides) for p in stream_names(skeleton)}, **lay,
+                           foot_weight=foot_weight)
 
 # %% ../nbs/05_vqvae.ipynb #f592d5b8
 class WholeBodyTokenizer(nn.Module):
     "One VQ-VAE per token stream of the layout + per-part normalization: features (b, t, D) <-> codes (b, t/4, k)."
     def __init__(self, body: VQVAE, left_hand: VQVAE | None = None, right_hand: VQVAE | None = None,
                  normalizer: PartNormalizer | None = None, codes: str = "gpvc", skeleton: str = "smplx52",
-                 keep_root_xz: bool = False):
+                 keep_root_xz: bool = False, foot_weight: float = 0.0):
         super().__init__()
         if not isinstance(normalizer, PartNormalizer): raise ValueError(f"normalizer must be a PartNormalizer, got {type(normalizer).__name__}")
         # streams (body, hands; the body alone on t2m22) come from the skeleton; the config checks each has a VQ-VAE
-        self.config = TokenizerConfig(*(getattr(m, "cfg", None) for m in (body, left_hand, right_hand)), codes, skeleton, keep_root_xz)
+        self.config = TokenizerConfig(*(getattr(m, "cfg", None) for m in (body, left_hand, right_hand)), codes, skeleton, keep_root_xz, foot_weight)
         for p, m in zip(PARTS, (body, left_hand, right_hand)):
             if m is not None: setattr(self, p, m)   # submodules named by part: the state-dict keys of 0.1.0
         self.layout = FeatureLayout(skeleton, codes)
@@ -493,12 +497,16 @@ def decode(self: WholeBodyTokenizer, codes: torch.Tensor) -> torch.Tensor:
 @patch
 def training_step(self: WholeBodyTokenizer, features: torch.Tensor) -> dict:
     "One batch of raw windows (b, t, D) -> {'loss': tensor, '<part>_<stat>': float, ...}."
-    parts = self.parts_in(self._check_features(features))
+    features = self._check_features(features)
+    parts = self.parts_in(features)
     logs, loss = {}, 0.0
     for p in self.streams:
         out = self.vqvaes[p](parts[p])
         loss = loss + out.loss
         logs.update({f"{p}_{k}": v for k, v in out.stats.items()})
+        if p == "body" and self.config.foot_weight > 0:
+            foot = self.foot_loss(features, out.recon)
+            loss = loss + self.config.foot_weight * foot; logs["body_foot"] = float(foot.detach())
     return {"loss": loss, **logs}
 
 def tokenizer_step(model: WholeBodyTokenizer, batch) -> dict:
@@ -508,7 +516,28 @@ def tokenizer_step(model: WholeBodyTokenizer, batch) -> dict:
 @patch(cls_method=True)
 def from_config(cls: WholeBodyTokenizer, cfg: TokenizerConfig, normalizer: PartNormalizer):
     vq = [None if c is None else VQVAE(c) for c in (cfg.body, cfg.left_hand, cfg.right_hand)]
-    return cls(*vq, normalizer, cfg.codes, cfg.skeleton, cfg.keep_root_xz)
+    return cls(*vq, normalizer, cfg.codes, cfg.skeleton, cfg.keep_root_xz, cfg.foot_weight)
+
+# %% ../nbs/05_vqvae.ipynb #ad9a0772
+from .representation import features_to_positions
+
+@patch
+def foot_loss(self: WholeBodyTokenizer, features: torch.Tensor, body_recon: torch.Tensor) -> torch.Tensor:
+    """Foot-velocity loss of a body reconstruction: raw windows `features` (b, t, D) and the body VQ-VAE's normalized
+    output `body_recon` -> a scalar. The decoded body is placed on the data's own root path (all four root features
+    taken from `features`), and the world-frame velocity (m/s) of each ankle and toe is compared with the data's by a
+    Huber loss; frames where the data has that foot joint in contact weigh 4x, since there its velocity is 0."""
+    sk, lay = get_skeleton(self.config.skeleton), self.layout
+    body = body_recon if self.config.keep_root_xz else insert_root_xz(body_recon, body_recon.new_zeros(body_recon.shape[:-1] + (2,)))
+    pred = merge_parts(dict(split_parts(features, self.config.codes, self.config.skeleton), body=self._denorm("body", body)),
+                       self.config.codes, self.config.skeleton)
+    pred = torch.cat([features[..., lay.root], pred[..., lay.root.stop:]], -1)       # the true root path
+    feet = list(sk.feet)
+    v_pred = torch.diff(features_to_positions(pred, self.config.codes, self.config.skeleton)[..., feet, :], dim=1) * self.fps
+    with torch.no_grad(): v_true = torch.diff(features_to_positions(features, self.config.codes, self.config.skeleton)[..., feet, :], dim=1) * self.fps
+    err = F.smooth_l1_loss(v_pred, v_true, reduction="none", beta=0.05).sum(-1)      # (b, t-1, 4)
+    w = 1.0 + 3.0 * features[:, :-1, lay.contact] if lay.contact is not None else torch.ones_like(err)
+    return (err * w).sum() / w.sum()
 
 # %% ../nbs/05_vqvae.ipynb #f990a8e3
 from .checkpoint import save_model, verify_dir, read_json, config_from_dict, load_tensors, CheckpointError
