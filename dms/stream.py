@@ -255,7 +255,7 @@ def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 8
                                                           codebook_sizes=g.codebook_sizes, window=g.window)).eval()
     sr, rows, rss = 22050, [], []
     wave = synth_beat_track(seconds=seconds, sample_rate=sr)
-    pipe.audio_features(wave[:2 * sr], sr)   # warm up: librosa's first call in a process compiles numba kernels (seconds)
+    pipe.audio_features(wave[:2 * sr], sr)   # warm up: the first feature call in a process builds the mel and CQT filter banks
     for piece in pipe.stream(feed(wave, sr, chunk_s, realtime), sr, text="a person dances to the beat", steps=steps,
                              lookahead=lookahead, seed=seed, timings=rows):
         rss.append((rows[-1]["audio_s"], _rss_mb()))

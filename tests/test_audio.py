@@ -361,25 +361,96 @@ def test_audio_stats_bad_input():
     with pytest.raises(ValueError, match="finite valid frames"): fit_audio_stats([np.full((3, 2), np.nan)])
 
 
-def test_librosa_features_equal_librosa_calls_with_cached_filters(lib):
-    "The shared log-mel spectrogram and the cached CQT filter bank change no number: bit-equal to librosa's own calls."
-    import librosa
-    from dms.audio import cached_cqt_filters
-    w = synth_beat_track(seconds=2.5, sample_rate=22050) + np.random.default_rng(1).normal(0, 0.01, int(2.5 * 22050)).astype(np.float32)
-    y, sr = prepare_wave(w, 22050, 15360)
-    ref = dict(envelope=librosa.onset.onset_strength(y=y, sr=sr, hop_length=512)[:, None],
-               mfcc=librosa.feature.mfcc(y=y, sr=sr, n_mfcc=20, hop_length=512).T,
-               chroma=librosa.feature.chroma_cens(y=y, sr=sr, hop_length=512, n_chroma=12).T)
-    build = getattr(librosa.core.constantq, "__vqt_filter_fft")
-    for _ in range(2):                                        # the second call takes the filters from the cache
-        f = lib(w, 22050)
-        for k, r in ref.items(): assert np.array_equal(f[:, lib.slices[k]], r.astype(np.float32)), k
-    assert getattr(librosa.core.constantq, "__vqt_filter_fft") is build   # librosa is left as it was
-    with cached_cqt_filters():
-        assert getattr(librosa.core.constantq, "__vqt_filter_fft") is not build
-        with cached_cqt_filters(): pass                      # nested blocks keep the outer one's cache
-        assert getattr(librosa.core.constantq, "__vqt_filter_fft") is not build
-    assert getattr(librosa.core.constantq, "__vqt_filter_fft") is build
+def _librosa_reference(y, sr=15360, start_bpm=120.0, tightness=100.0, n_mfcc=20, n_chroma=12):
+    "The 35 AIST++ channels from librosa's own calls, one by one (what the bundled model was trained on)."
+    import warnings, librosa, librosa.beat
+    with warnings.catch_warnings():                            # short clips: librosa warns that n_fft > signal
+        warnings.simplefilter("ignore", UserWarning)
+        env = librosa.onset.onset_strength(y=y, sr=sr, hop_length=512)
+        peaks = librosa.onset.onset_detect(onset_envelope=env, sr=sr, hop_length=512)
+        beats = (librosa.beat.beat_track(onset_envelope=env, sr=sr, hop_length=512, start_bpm=start_bpm, tightness=tightness)[1]
+                 if env.any() else np.array([], int))
+        mfcc = librosa.feature.mfcc(y=y, sr=sr, n_mfcc=n_mfcc, hop_length=512).T
+        chroma = librosa.feature.chroma_cens(y=y, sr=sr, hop_length=512, n_chroma=n_chroma).T
+    onehot = np.zeros((1 + len(y) // 512, 2), np.float32); onehot[peaks, 0] = 1; onehot[beats, 1] = 1
+    return np.concatenate([env[:, None], mfcc, chroma, onehot], 1).astype(np.float32)
+
+
+_RNG = np.random.default_rng(7)
+_SIGNALS = {
+    "beat120": (synth_beat_track(120, 8), 22050), "beat97_44k": (synth_beat_track(97, 6, 44100, seed=3), 44100),
+    "beat175_noisy": (synth_beat_track(175, 5, 22050, seed=4) + _RNG.normal(0, 0.05, 5 * 22050).astype(np.float32), 22050),
+    "noise": (_RNG.normal(0, 0.1, 15360 * 3).astype(np.float32), 15360), "silence": (np.zeros(15360 * 2, np.float32), 15360),
+    "tone443": (np.sin(2 * np.pi * 443 * np.arange(2 * 15360) / 15360).astype(np.float32), 15360),
+    "clicks_48k": (click_track([0.52, 1.333, 2.01, 2.79], 3.5, sample_rate=48000), 48000),
+    "short_0.4s": (synth_beat_track(140, 0.4, 16000), 16000), "one_frame": (_RNG.normal(0, 0.3, 600).astype(np.float32), 16000),
+    "odd_11025": (synth_beat_track(133, 5, 11025, seed=2), 11025), "odd_7919": (synth_beat_track(88, 4, 7919, seed=5), 7919),
+    "quiet": (1e-4 * synth_beat_track(110, 3, 22050, seed=6), 22050),
+}
+
+
+@pytest.mark.parametrize("name", list(_SIGNALS))
+def test_librosa_features_equal_librosa_calls(lib, name):
+    "Our numpy/scipy port gives librosa 0.11's numbers bit for bit, on every channel, peaks and beats included."
+    w, sr = _SIGNALS[name]
+    y, _ = prepare_wave(w, sr, 15360)
+    ours, ref = lib(w, sr), _librosa_reference(y)
+    for k, s in lib.slices.items(): assert np.array_equal(ours[:, s], ref[:, s]), (name, k, np.abs(ours[:, s] - ref[:, s]).max())
+    assert np.array_equal(lib(w, sr), ours)                   # the second call reuses the cached CQT filters
+
+
+@pytest.mark.parametrize("start_bpm, tightness", [(90.0, 100.0), (150.0, 400.0)])
+def test_librosa_features_equal_librosa_other_tempo_priors(start_bpm, tightness):
+    w, sr = _SIGNALS["beat175_noisy"]
+    y, _ = prepare_wave(w, sr, 15360)
+    ours = LibrosaFeatures(start_bpm=start_bpm, tightness=tightness)(w, sr)
+    assert np.array_equal(ours, _librosa_reference(y, start_bpm=start_bpm, tightness=tightness))
+
+
+def test_librosa_features_other_sizes_equal_librosa():
+    w, sr = _SIGNALS["beat97_44k"]
+    y, _ = prepare_wave(w, sr, 15360)
+    assert np.array_equal(LibrosaFeatures(n_mfcc=13, n_chroma=6)(w, sr), _librosa_reference(y, n_mfcc=13, n_chroma=6))
+    with pytest.raises(ValueError, match="n_chroma must divide 36"): LibrosaFeatures(n_chroma=5)
+
+
+def test_dsp_pieces_equal_librosa():
+    "Each ported function against its librosa counterpart on random input (so a failure names the piece)."
+    import librosa, scipy.signal
+    from dms.audio import (hann, stft, mel_filters, log_mel, onset_strength, mfcc, localmax, onset_peaks, estimate_tempo,
+                           estimate_tuning, cqt_magnitude, chroma_cens)
+    for n, p in [(1, True), (43, False), (240, True), (2048, True), (4097, False)]:
+        assert np.array_equal(hann(n, p), scipy.signal.get_window("hann", n, fftbins=p)), (n, p)
+    rng = np.random.default_rng(3)
+    y = (synth_beat_track(104, 4, 15360, seed=8) + rng.normal(0, 0.02, 4 * 15360)).astype(np.float32)
+    assert np.array_equal(stft(y, 1024, 256), librosa.stft(y, n_fft=1024, hop_length=256))
+    assert np.array_equal(mel_filters(22050, 2048, 64), librosa.filters.mel(sr=22050, n_fft=2048, n_mels=64))
+    S = log_mel(y, 15360, 512)
+    assert np.array_equal(S, librosa.power_to_db(librosa.feature.melspectrogram(y=y, sr=15360, hop_length=512)))
+    env = onset_strength(S, 512)
+    assert np.array_equal(env, librosa.onset.onset_strength(S=S, sr=15360, hop_length=512))
+    assert np.array_equal(mfcc(S, 13), librosa.feature.mfcc(S=S, n_mfcc=13))
+    x = rng.normal(size=(5, 200))
+    assert all(np.array_equal(localmax(r), librosa.util.localmax(r)) for r in x)
+    assert np.array_equal(onset_peaks(env, 15360, 512), librosa.onset.onset_detect(onset_envelope=env, sr=15360, hop_length=512))
+    for bpm in (60.0, 104.0, 200.0):
+        assert estimate_tempo(env, 15360, 512, bpm) == librosa.feature.tempo(onset_envelope=env, sr=15360, hop_length=512, start_bpm=bpm)[0]
+    tu = estimate_tuning(y, 15360, 36)
+    assert tu == librosa.estimate_tuning(y=y, sr=15360, bins_per_octave=36)
+    assert np.array_equal(cqt_magnitude(y, 15360, 512, 252, 36, tu),
+                          np.abs(librosa.cqt(y, sr=15360, hop_length=512, n_bins=252, bins_per_octave=36, tuning=tu)))
+    assert np.array_equal(chroma_cens(y, 15360, 512), librosa.feature.chroma_cens(y=y, sr=15360, hop_length=512))
+
+
+def test_librosa_features_import_no_librosa_and_compile_nothing(tmp_path):
+    "A fresh install's first feature call must not import librosa (whose import compiles numba kernels: ~23 s of CPU)."
+    import os, subprocess, sys
+    code = ("import sys, dms.audio as a; f = a.LibrosaFeatures()(a.synth_beat_track(seconds=2), 22050); "
+            "print(f.shape, 'librosa' in sys.modules, 'numba' in sys.modules)")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), OMP_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout.split()
+    assert out == ["(61,", "35)", "False", "False"], out
+    assert not list(tmp_path.rglob("*.nb[ic]")), "numba compiled (and cached) kernels during the feature call"
 
 
 # ---------------------------------------------------------------- speed: beat tracker port, content-keyed cache

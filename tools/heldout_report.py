@@ -4,13 +4,33 @@ families and three real clips with their mirrors, never seen by any part in trai
 
     python tools/heldout_report.py CHECKPOINT [--evaluator DIR] [--data bundled:400] [--repeats 3] [--seeds 0 1] [--out FILE.md]
 
-Prints (and writes to --out) four sections: the tokenizer's reconstruction (MPJPE, root-aligned body and
-wrist-relative hands), the global predictor on the tokenizer's reconstructions (root xz error after 4 s), the control
+Prints (and writes to --out) its sections: the tokenizer's reconstruction (MPJPE, root-aligned body and
+wrist-relative hands), the global predictor on the tokenizer's reconstructions (root xz error after 4 s), where foot
+skating comes from (the data, the tokenizer on the true root, with the global predictor's root), the control
 suite of paraphrased prompts (dms.controls), and the `dms evaluate` table (dms.recipes.evaluate_pipeline: the
 T2M-GPT/MoMask protocol with the evaluator trained on the train split only)."""
 from __future__ import annotations
 import argparse, sys, time
 from pathlib import Path
+
+def skating_section(test, feats, tok, gm) -> str:
+    """Where foot skating comes from, on the real test clips: the data, the tokenizer's reconstruction put on the data's
+    own root path (all four root features), and the reconstruction with the global predictor's root (as in generation)."""
+    import numpy as np, torch
+    from dms.core import module_device
+    from dms.representation import features_to_positions
+    from dms.metrics import foot_skating_ratio
+    rows = {"data": [], "tokenizer, true root": [], "tokenizer + global predictor": []}
+    root = tok.layout.root
+    for c, f in zip(test, feats):
+        with torch.no_grad():
+            rec = tok.decode(tok.encode(torch.as_tensor(f)[None].to(module_device(tok))))[0, :len(f)].cpu().numpy()
+        true_root = rec.copy(); true_root[:, root] = f[:, root]
+        rows["data"].append(foot_skating_ratio(c.positions, c.fps))
+        rows["tokenizer, true root"].append(foot_skating_ratio(features_to_positions(true_root), c.fps))
+        rows["tokenizer + global predictor"].append(foot_skating_ratio(features_to_positions(gm.fill_root(rec)), c.fps))
+    return ("## Foot skating of the test clips (fraction of frame steps with a toe under 5 cm sliding over 0.5 m/s)\n\n"
+            "| motion | skating |\n|---|---|\n" + "".join(f"| {k} | {np.mean(v):.3f} |\n" for k, v in rows.items()))
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -22,8 +42,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=24, help="decoding steps")
     ap.add_argument("--clean-feet", action="store_true", help="evaluate motion post-processed by clean feet")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
-    ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "controls", "blind", "evaluate"],
-                    choices=["tokenizer", "global", "controls", "blind", "evaluate"],
+    ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
+                    choices=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
                     help="which sections to make (default all; 'blind' is the suite's second wording, dms.controls.BLIND_PROMPTS)")
     a = ap.parse_args(argv)
     import torch
@@ -52,6 +72,8 @@ def main(argv=None) -> int:
         out.append("## Global predictor, root xz error after 4 s (m)\n\n| input | median | mean | windows |\n|---|---|---|---|\n"
                f"| tokenizer reconstructions | {tr_rec['root_err_end_median_m']:.3f} | {tr_rec['root_err_end_m']:.3f} | {tr_rec['windows']} |\n"
                f"| true local motion | {tr_true['root_err_end_median_m']:.3f} | {tr_true['root_err_end_m']:.3f} | {tr_true['windows']} |\n")
+    if "skating" in a.sections:
+        out.append(skating_section(test, feats, tok, load_global(ck / "global")))
     print("\n".join(out), flush=True)
     if "controls" in a.sections:
         ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps)
