@@ -14,8 +14,9 @@ from .core import check_array, to_numpy, atomic_write
 
 # %% auto #0
 __all__ = ['PART_NAMES', 'FIGURES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets',
-           'offscreen_pyvista', 'blend_color', 'add_shaded', 'TubeFigure', 'Scene', 'render_png', 'render_frames',
-           'MannequinFigure', 'SticksInMannequin', 'render_video', 'embed_video', 'playback_controls', 'show']
+           'offscreen_pyvista', 'blend_color', 'add_shaded', 'TubeFigure', 'CameraView', 'Canvas', 'Scene',
+           'render_png', 'render_frames', 'MannequinFigure', 'SticksInMannequin', 'render_video', 'embed_video',
+           'playback_controls', 'show']
 
 # %% ../nbs/09_viewer.ipynb #e2b10bbc
 from .skeleton import PARTS
@@ -152,7 +153,7 @@ def add_shaded(plotter, algorithm, color):
     # pyvista's smooth shading puts a Python algorithm in the pipeline (it passes these normals through unchanged); on
     # every frame it costs as much as the tubes themselves. Same normals and Phong interpolation give the same pixels.
     actor = plotter.add_mesh(algorithm, color=color, smooth_shading=False)
-    actor.prop.interpolation = "phong"
+    actor.GetProperty().SetInterpolationToPhong()          # raw VTK: works on a pyvista Plotter and on a Canvas
     return actor
 
 class TubeFigure:
@@ -188,12 +189,78 @@ class TubeFigure:
             if bone_pd is not None: bone_pd.points = pose
             if joint_pd is not None: joint_pd.points = pose[jids]
 
+# %% ../nbs/09_viewer.ipynb #99528f9f
+def _rgb8(c) -> tuple:
+    "A colour rounded to 8 bits per channel, as pyvista's `Color` stores it."
+    return tuple(round(float(x) * 255) / 255 for x in c)
+
+@dataclass
+class CameraView:
+    "The camera of a `Canvas`, read as pyvista's `Plotter.camera` is read."
+    position: tuple
+    focal_point: tuple
+    up: tuple
+    view_angle: float
+
+class Canvas:
+    "A bare off-screen VTK window set up as a default pyvista `Plotter` (the subset `Scene` and its figures use)."
+    def __init__(self, size, multi_samples: int = 0):
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+        from vtkmodules.vtkRenderingCore import vtkRenderer, vtkRenderWindow, vtkLightKit, vtkWindowToImageFilter
+        import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  the OpenGL classes behind the ones above
+        self.render_window = rw = vtkRenderWindow()
+        rw.SetOffScreenRendering(True); rw.SetSize(int(size[0]), int(size[1])); rw.SetMultiSamples(int(multi_samples))
+        self.renderer = ren = vtkRenderer(); rw.AddRenderer(ren)
+        ren.RemoveAllLights(); vtkLightKit().AddLightsToRenderer(ren); ren.LightFollowCameraOn()   # pyvista's 'light kit'
+        for light in ren.GetLights():
+            light.SetDiffuseColor(*_rgb8(light.GetDiffuseColor())); light.SetSpecularColor(*_rgb8(light.GetSpecularColor()))
+            light.SetAmbientColor(*_rgb8(light.GetAmbientColor()))
+        self._grab = g = vtkWindowToImageFilter()          # as pyvista's screenshot (front buffer), but RGB: one copy less
+        g.SetInput(rw); g.FixBoundaryOn(); g.ShouldRerenderOff(); g.SetInputBufferTypeToRGB(); g.ReadFrontBufferOn()
+
+    def set_background(self, color: str): self.renderer.SetBackground(*_rgb8(blend_color(color, 0.0)))
+
+    def add_mesh(self, data, color, lighting: bool = True, line_width: float = 1.0, smooth_shading: bool = False):
+        "Add a vtkPolyData or an algorithm (its output) in one `color` (name '#rrggbb' or RGB floats); return the actor."
+        from vtkmodules.vtkRenderingCore import vtkActor, vtkDataSetMapper
+        if smooth_shading: raise ValueError("Canvas.add_mesh: smooth_shading needs pyvista; use add_shaded (point normals + Phong)")
+        mapper = vtkDataSetMapper()
+        if hasattr(data, "GetOutputPort"): mapper.SetInputConnection(data.GetOutputPort())
+        else: mapper.SetInputData(data)
+        mapper.ScalarVisibilityOff(); mapper.InterpolateScalarsBeforeMappingOn()
+        actor = vtkActor(); actor.SetMapper(mapper)
+        prop = actor.GetProperty()
+        prop.SetColor(*_rgb8(blend_color(color, 0.0) if isinstance(color, str) else color))
+        prop.SetAmbient(0.0); prop.SetDiffuse(1.0); prop.SetSpecular(0.0); prop.SetSpecularPower(100.0)   # pyvista's defaults,
+        prop.SetInterpolationToFlat()                                                                    # flat unless smooth_shading
+        prop.SetPointSize(5.0); prop.SetLineWidth(float(line_width)); prop.SetLighting(bool(lighting))
+        self.renderer.AddActor(actor)
+        return actor
+
+    @property
+    def camera(self) -> CameraView:
+        c = self.renderer.GetActiveCamera()
+        return CameraView(c.GetPosition(), c.GetFocalPoint(), c.GetViewUp(), c.GetViewAngle())
+
+    def render(self): self.render_window.Render()
+
+    def screenshot(self, return_img: bool = True) -> np.ndarray:
+        "The last rendered frame as a contiguous (h, w, 3) uint8 array (top row first)."
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        g = self._grab; g.Modified(); g.Update()
+        img = g.GetOutput(); w, h, _ = img.GetDimensions()
+        return np.ascontiguousarray(vtk_to_numpy(img.GetPointData().GetScalars()).reshape(h, w, -1)[::-1])
+
+    def close(self): self.render_window.Finalize()
+
 # %% ../nbs/09_viewer.ipynb #14d97073
 class Scene:
-    "An off-screen pyvista scene of one or more motions on a shared clock (see `render_png`/`render_video`)."
+    """An off-screen scene of one or more motions on a shared clock (see `render_png`/`render_video`). `backend`
+    'pyvista' draws into a pyvista Plotter (text labels, `show`, the vtk.js export), 'vtk' into a bare `Canvas`
+    (the same pixels without importing pyvista's plotting half), 'auto' picks 'vtk' unless there are labels."""
     def __init__(self, motions, skeleton=None, fps=None, names=None, size=(480, 480), layout="side",
                  camera="frame", trajectory=True, floor=True, ghosts=0, style: ViewStyle | None = None, labels=True,
-                 figure=None):
+                 figure=None, backend: str = "pyvista"):
         if camera not in ("frame", "follow"): raise ValueError(f"camera must be 'frame' or 'follow', got {camera!r}")
         figure = TubeFigure if figure is None else figure   # a name in FIGURES, or a class figure(plotter, track, style, scale)
         if isinstance(figure, str):
@@ -209,7 +276,13 @@ class Scene:
         self.offsets = lane_offsets(self.tracks, layout, style.lane_gap)         # (k, 3)
         self.camera_mode, self.size = camera, size
         pv = offscreen_pyvista()
-        self.plotter = p = pv.Plotter(off_screen=True, window_size=list(size))
+        if backend not in ("pyvista", "vtk", "auto"): raise ValueError(f"backend must be 'pyvista', 'vtk' or 'auto', got {backend!r}")
+        labelled = bool(labels) and any(t.name for t in self.tracks)
+        if backend == "auto": backend = "pyvista" if labelled else "vtk"      # text labels are pyvista's
+        if backend == "vtk" and labelled:
+            raise ValueError("backend='vtk' draws no text labels: pass labels=False, or backend='pyvista' for named motions")
+        self.backend = backend
+        self.plotter = p = pv.Plotter(off_screen=True, window_size=list(size)) if backend == "pyvista" else Canvas(size)
         p.render_window.SetMultiSamples(int(style.multi_samples))
         p.set_background(style.background)
         allpos = np.concatenate([(t.positions + o).reshape(-1, 3) for t, o in zip(self.tracks, self.offsets)])
@@ -221,7 +294,7 @@ class Scene:
         if trajectory: self._add_trajectories(pv)
         if ghosts: self._add_ghosts(int(ghosts))
         self.figures = [figure(p, t, style, self.scale) for t in self.tracks]
-        if labels and any(t.name for t in self.tracks): self._add_labels()
+        if labelled: self._add_labels()
         self.set_frame(0)
 
     @property
@@ -330,6 +403,7 @@ def _encode_png(img: np.ndarray) -> bytes:
 def render_png(motions, path, frame: int | None = None, size=(480, 480), skeleton=None, ghosts: int = 0, **scene_kw) -> Path:
     "Render `frame` (default: the middle one) of `motions` to the PNG file `path`; return the path."
     path = Path(path)
+    scene_kw.setdefault("backend", "auto")
     with Scene(motions, skeleton=skeleton, size=size, ghosts=ghosts, **scene_kw) as sc:
         f = sc.num_frames // 2 if frame is None else int(frame)
         sc.set_frame(f)
@@ -339,6 +413,7 @@ def render_png(motions, path, frame: int | None = None, size=(480, 480), skeleto
 
 def render_frames(motions, frames=None, size=(480, 480), skeleton=None, **scene_kw) -> np.ndarray:
     "Rendered output frames (all, or the listed indices) as an (n, h, w, 3) uint8 array."
+    scene_kw.setdefault("backend", "auto")
     with Scene(motions, skeleton=skeleton, size=size, **scene_kw) as sc:
         idx = range(sc.num_frames) if frames is None else [int(f) for f in frames]
         out = []
@@ -365,7 +440,7 @@ class MannequinFigure:
             used = np.unique(tri)
             pd = pv.PolyData(V[used].copy(), faces=np.c_[np.full(len(tri), 3), np.searchsorted(used, tri)].ravel())
             normals = vtkPolyDataNormals(); normals.SetInputData(pd); normals.SplittingOff()   # follow every pose
-            add_shaded(plotter, normals, blend_color(style.part_colors[part], fade)).prop.opacity = opacity
+            add_shaded(plotter, normals, blend_color(style.part_colors[part], fade)).GetProperty().SetOpacity(opacity)
             self.polys.append((used, pd))
 
     def set_pose(self, pose: np.ndarray):
@@ -391,21 +466,36 @@ FIGURES = {"sticks": TubeFigure, "mannequin": MannequinFigure, "both": SticksInM
 def _round16(size) -> tuple:
     return tuple(max(16, int(round(s / 16)) * 16) for s in size)
 
-def render_video(motions, path, fps: float | None = None, size=(480, 480), skeleton=None, quality: int = 6, **scene_kw) -> Path:
-    "Render `motions` to an `.mp4` or `.gif` video at `fps` (default: the fastest motion's fps); return the path."
+def _x264_params(crf: int, preset: str, threads: int, quality: float | None) -> list:
+    "ffmpeg output flags for libx264: `quality` (imageio's 1-10 scale, 6 was crf 20) overrides `crf` when given."
+    if quality is not None:
+        if not 1 <= quality <= 10: raise ValueError(f"quality must be in [1, 10], got {quality}")
+        crf = int((1 - quality / 10) * 51)                       # imageio-ffmpeg's own mapping
+    if not 0 <= int(crf) <= 51: raise ValueError(f"crf must be in [0, 51], got {crf}")
+    presets = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
+    if preset not in presets: raise ValueError(f"preset must be one of {presets}, got {preset!r}")
+    if int(threads) < 0: raise ValueError(f"threads must be >= 0 (0: x264 picks), got {threads}")
+    return ["-crf", str(int(crf)), "-preset", preset, "-threads", str(int(threads))]
+
+def render_video(motions, path, fps: float | None = None, size=(480, 480), skeleton=None, quality: float | None = None,
+                 crf: int = 17, preset: str = "veryfast", threads: int = 1, **scene_kw) -> Path:
+    """Render `motions` to an `.mp4` or `.gif` video at `fps` (default: the fastest motion's fps); return the path.
+    The `.mp4` is H.264 at constant quality `crf` with x264's `preset`, on `threads` encoder threads."""
     import imageio.v2 as iio2
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif"): raise ValueError(f"path must end in .mp4 or .gif, got {str(path)!r}")
     if not path.parent.exists(): raise FileNotFoundError(f"cannot write {path}: folder {path.parent} does not exist")
+    x264 = _x264_params(crf, preset, threads, quality)
     tmp = path.with_name(f".{path.stem}.partial{suffix}")
     size = _round16(size) if suffix == ".mp4" else size
     style = scene_kw.pop("style", None) or ViewStyle()
     style = dataclasses.replace(style, multi_samples=style.video_multi_samples)
+    scene_kw.setdefault("backend", "auto")
     with Scene(motions, skeleton=skeleton, fps=fps, size=size, style=style, **scene_kw) as sc:
         try:
             if suffix == ".mp4":
-                w = iio2.get_writer(tmp, format="FFMPEG", fps=sc.fps, codec="libx264", quality=quality,
+                w = iio2.get_writer(tmp, format="FFMPEG", fps=sc.fps, codec="libx264", quality=None, output_params=x264,
                                     pixelformat="yuv420p", macro_block_size=16, ffmpeg_log_level="error")
                 with w:
                     for img in sc.frames(): w.append_data(img)

@@ -201,6 +201,7 @@ def scene_html(motions, frame: int | None = None, ghosts: int | None = None, siz
     among `ghosts` faded key poses (default 0 when animated, else 5)."""
     from trame_vtk.tools.vtksz2html import write_html
     scene_kw.setdefault("labels", False)                  # 2D labels are not exported to vtk.js
+    scene_kw.setdefault("backend", "auto")                # a bare VTK window unless labels: no pyvista.plotting import
     ghosts = (0 if animate else 5) if ghosts is None else ghosts
     with Scene(motions, skeleton=skeleton, size=size, ghosts=ghosts, figure=MeshFigure if animate else TubeFigure, **scene_kw) as sc:
         sc.set_frame(sc.num_frames // 2 if frame is None else int(frame))

@@ -64,6 +64,75 @@ def test_mp4_at_other_fps_resamples_the_clock(tmp_path, clip):
         assert sc.num_frames == len(clip) and sc.tracks[0].fps == 15.0
 
 
+def _x264_options(path) -> dict:
+    "The encoder settings x264 writes into every stream it makes ('options: cabac=1 ref=1 ... crf=17.0 ...')."
+    import re
+    m = re.search(rb"x264 - core.*? options: ([ -~]+)", Path(path).read_bytes(), re.S)
+    assert m, f"no x264 settings found in {path}"
+    return dict(kv.split("=", 1) for kv in m.group(1).decode().split() if "=" in kv)
+
+
+def _psnr(a, b) -> float:
+    mse = ((np.asarray(a, float) - np.asarray(b, float)) ** 2).mean()
+    return float(10 * np.log10(255.0 ** 2 / max(mse, 1e-12)))
+
+
+def test_mp4_encoder_settings_reach_x264(tmp_path, clip):
+    opts = _x264_options(viewer.render_video(clip, tmp_path / "a.mp4", size=(96, 96)))
+    assert (opts["crf"], opts["threads"], opts["subme"]) == ("17.0", "1", "2")        # veryfast is subme 2
+    old = _x264_options(viewer.render_video(clip, tmp_path / "b.mp4", size=(96, 96), quality=6, preset="medium", threads=0))
+    assert old["crf"] == "20.0" and old["subme"] == "7" and old["threads"] != "1"     # imageio's quality 6 = crf 20
+
+
+def test_mp4_is_as_faithful_as_the_old_encoder_settings(tmp_path, clip):
+    "Decoded frames against the rendered ones: the fast default loses no more than medium/crf 20 did (0.5 dB slack)."
+    import imageio.v2 as iio2
+    ref = viewer.render_frames(clip, size=(160, 160), style=viewer.ViewStyle(multi_samples=viewer.ViewStyle().video_multi_samples))
+    def decoded(path):
+        with iio2.get_reader(path) as r: return np.stack([r.get_data(i) for i in range(len(clip))])
+    new = decoded(viewer.render_video(clip, tmp_path / "new.mp4", size=(160, 160)))
+    old = decoded(viewer.render_video(clip, tmp_path / "old.mp4", size=(160, 160), quality=6, preset="medium", threads=0))
+    assert new.shape == ref.shape == (len(clip), 160, 160, 3)
+    assert _psnr(new, ref) > 30 and _psnr(new, ref) >= _psnr(old, ref) - 0.5
+
+
+def test_mp4_encoder_arguments_are_checked(tmp_path, clip):
+    for kw, msg in ((dict(preset="warp"), "preset must be"), (dict(crf=60), "crf must be"), (dict(quality=11), "quality must be"),
+                    (dict(threads=-1), "threads must be")):
+        with pytest.raises(ValueError, match=msg): viewer.render_video(clip, tmp_path / "x.mp4", size=(32, 32), **kw)
+    assert not list(tmp_path.iterdir())                     # refused before anything was rendered or written
+
+
+@pytest.mark.parametrize("kw", [dict(size=(160, 120), ghosts=3, style=viewer.ViewStyle(multi_samples=4)),
+                                dict(size=(160, 160), figure="both"),
+                                dict(size=(128, 96), figure="mannequin", camera="follow"),
+                                dict(size=(200, 120), two=True)])
+def test_bare_vtk_canvas_draws_the_same_pixels_as_pyvista(clip, kw):
+    kw = dict(kw); m = [clip, clip[::-1]] if kw.pop("two", False) else clip
+    a = viewer.render_frames(m, frames=[0, 11], backend="pyvista", **kw)
+    b = viewer.render_frames(m, frames=[0, 11], backend="vtk", **kw)
+    assert a.std() > 5 and np.array_equal(a, b)
+
+
+def test_scene_backend_is_checked(clip):
+    with pytest.raises(ValueError, match="backend must be"): viewer.Scene(clip, backend="gl")
+    with pytest.raises(ValueError, match="draws no text labels"): viewer.Scene(clip, names=["a"], backend="vtk")
+    with viewer.Scene(clip, size=(32, 32), names=["a"], backend="auto") as sc: assert sc.backend == "pyvista"
+    with viewer.Scene(clip, size=(32, 32), backend="auto") as sc: assert isinstance(sc.plotter, viewer.Canvas)
+    with viewer.Scene(clip, size=(32, 32)) as sc: assert sc.backend == "pyvista"     # the default keeps pyvista's Plotter
+
+
+def test_video_and_html_do_not_import_pyvista_plotting(tmp_path):
+    "pyvista.plotting imports matplotlib (0.6-0.9 s of CPU): an .mp4 and an .html of an unnamed motion need neither."
+    code = ("import sys, numpy as np; sys.path.insert(0, %r); from test_viewer import walker; from dms import viewer, webscene; "
+            "m = walker('smplx52', 6); viewer.render_video(m, %r, size=(64, 64)); webscene.export_html(m, %r); "
+            "print(sorted(k for k in ('pyvista.plotting', 'matplotlib') if k in sys.modules))") % (
+                str(ROOT / "tests"), str(tmp_path / "a.mp4"), str(tmp_path / "a.html"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "[]" and (tmp_path / "a.mp4").exists() and (tmp_path / "a.html").exists()
+
+
 def test_gif_frame_count(tmp_path, clip):
     import imageio.v3 as iio
     p = viewer.render_video(clip, tmp_path / "a.gif", size=(96, 96))
