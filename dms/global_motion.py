@@ -179,7 +179,6 @@ def global_step(model: GlobalMotionPredictor, batch: torch.Tensor, tokenizer=Non
 
 # %% ../nbs/05a_global.ipynb #b4ad90db
 from .train import TrainConfig, TrainResult, fit
-from .data import clip_features, split_names, stats_sample, window_batches   # the one data layer
 from .checkpoint import save_model
 import json
 
@@ -197,7 +196,8 @@ def train_global(dataset, config="tiny", out_dir=None, steps: int = 1000, seed: 
         config = global_config(config, **overrides)
     if not isinstance(config, GlobalConfig): raise ValueError(f"config must be a preset {PRESETS} or a GlobalConfig, got {type(config).__name__}")
     if not 0 <= recon_prob <= 1: raise ValueError(f"recon_prob must be in [0, 1], got {recon_prob}")
-    feats, names = clip_features(dataset, config.codes, config.skeleton)
+    from dms.data import clip_features, split_names, stats_sample, window_batches   # the one data layer (here: a predictor
+    feats, names = clip_features(dataset, config.codes, config.skeleton)            # that only infers need not import it)
     tr, va = split_names(names, val_fraction, seed)
     train_f, val_f = [feats[i] for i in tr], [feats[i] for i in va]
     norm = Normalizer.fit([split_parts(f, config.codes, config.skeleton)["body"] for f in stats_sample(train_f)], config.codes, config.skeleton, part="body")

@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from pathlib import Path
 import numpy as np
 import torch
-from scipy.ndimage import gaussian_filter1d
 from .core import check_array, atomic_write
 from .skeleton import Skeleton, get_skeleton, T2M_RAW_OFFSETS, T2M_BONE_LENGTHS
 from .quaternion import qmul, qinv, qrot, qbetween, quat_to_cont6d
@@ -41,7 +40,9 @@ def _heading(across: np.ndarray, smooth: float) -> np.ndarray:
                          f"{across[t].tolist()} is zero or vertical; expected a standing-like pose with distinct hips and shoulders")
     across = across / n[:, None]
     forward = np.cross(np.array([[0.0, 1.0, 0.0]]), across.astype(np.float64))      # (T, 3)
-    if smooth: forward = gaussian_filter1d(forward, smooth, axis=0, mode="nearest")
+    if smooth:
+        from scipy.ndimage import gaussian_filter1d   # here, not at import: scipy.ndimage costs every process ~0.5 s
+        forward = gaussian_filter1d(forward, smooth, axis=0, mode="nearest")
     forward = forward / np.sqrt((forward ** 2).sum(-1))[:, None]
     return qbetween(forward.astype(np.float32), np.array([0, 0, 1], np.float32))
 
