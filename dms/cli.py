@@ -237,7 +237,7 @@ def _add_stream(sub):
 # %% ../nbs/10a_cli.ipynb #d80ae553
 def _common(p, checkpoint=True, seed: int | None = 0, device: bool = True):
     if checkpoint: p.add_argument("--checkpoint", metavar="DIR", default=None,
-                                  help="folder of saved parts (default: the bundled tiny model inside the package)")
+                                  help="folder of saved parts (default: the bundled small model inside the package)")
     if device: p.add_argument("--device", default=None,
                               help="cpu (default), cuda, cuda:1, mps or auto")
     p.add_argument("--seed", type=int, default=seed, help="random seed: the same inputs and seed give the same result "
@@ -255,10 +255,13 @@ def _sampling(p, steps: int = 24):
 def build_parser() -> argparse.ArgumentParser:
     fmts = "; ".join(f"{k} {v}" for k, v in FORMATS.items())
     ap = argparse.ArgumentParser(prog="dms", description="Dynamic Motion Synthesis: whole-body human motion (52 joints, 30 fps) "
-                                 "from text and audio. Runs offline on a CPU with the bundled tiny model.",
+                                 "from text and audio. Runs offline on a CPU with the bundled small model.",
                                  epilog="Run 'dms COMMAND --help' for each command's options. Errors print one line; add --debug for a traceback.")
     ap.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
     ap.add_argument("-v", "--verbose", action="store_true", help="log what each step does")
+    ap.add_argument("--threads", type=int, default=None, metavar="N",
+                    help="CPU threads for torch (default: torch's choice, one per core). On a machine where another job keeps a "
+                         "core busy, use --threads 1: next to a training run, 24-step sampling took 80 s with 2 threads, 1 s with one")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     g = sub.add_parser("generate", help="generate motion from text, audio, per-part prompts or a timeline",
@@ -334,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
 # %% ../nbs/10a_cli.ipynb #1d01bee5
 _TRAIN_EPILOG = """\
 recipes (--config): a recipe gives every part a preset, model overrides and training settings.
-  bundled        the recipe of the bundled tiny default (dms/configs/bundled.toml; tools/train_default.sh runs it)
+  bundled        the recipe of the bundled small default (dms/configs/bundled.toml; tools/train_default.sh runs it)
   paper          the paper's recipe (dms/configs/paper.toml): batch 400 tokenizer / 200 generator, 120-frame
                  windows, warm-up, cosine decay, 110k steps (for GPUs)
   tiny, small, large          that model preset for every part (presets: tiny, small, paper, large), default settings
@@ -394,6 +397,9 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="dms: %(message)s")
     try:
+        if args.threads is not None:
+            if args.threads < 1: raise ValueError(f"--threads must be at least 1, got {args.threads}")
+            import torch; torch.set_num_threads(args.threads)
         return args.func(args) or 0
     except (ValueError, FileNotFoundError, FileExistsError, KeyError) as e:
         if args.debug: raise

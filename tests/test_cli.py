@@ -84,6 +84,19 @@ def test_bad_input_is_one_line(ckpt, tmp_path, monkeypatch, capsys, argv, messag
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
     assert not list(tmp_path.glob("*.npy")) and not list(tmp_path.glob(".*tmp*"))   # nothing half-written
 
+def test_threads_option(ckpt, tmp_path, capsys):
+    "--threads N sets torch's intra-op threads for the command; 0 is refused in one line before anything runs."
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)                           # whatever the environment set, so the check below can fail
+    try:
+        assert main(["--threads", "0", "generate", "--text", "walks", "--checkpoint", str(ckpt), "--out", str(tmp_path / "x.npy")]) == 2
+        err = capsys.readouterr().err
+        assert "--threads must be at least 1, got 0" in err and not (tmp_path / "x.npy").exists()
+        assert main(["--threads", "1", "generate", "--text", "walks", "--seconds", "1", "--steps", "2",
+                     "--checkpoint", str(ckpt), "--out", str(tmp_path / "y.npy"), "--quiet"]) == 0
+        assert torch.get_num_threads() == 1 and (tmp_path / "y.npy").is_file()
+    finally: torch.set_num_threads(before)
+
 def test_console_script_help():
     import shutil
     exe = shutil.which("dms") or str(Path(sys.executable).parent / "dms")      # the installed console script
