@@ -34,6 +34,7 @@ parts:
     chapters:
       - file: nbs/04_text
       - file: nbs/04a_audio
+      - file: nbs/04b_spectral
   - caption: Tokenizers
     chapters:
       - file: nbs/05_vqvae

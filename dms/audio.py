@@ -13,15 +13,14 @@ import soxr
 import torch
 from fastcore.basics import patch
 from .core import check_array, get_logger, atomic_write, module_device, cache_dir
+from .spectral import log_mel, onset_strength, mfcc, chroma_cens, onset_peaks, track_beats   # no librosa, no numba
 
 _log = get_logger("audio")
 FPS = 30.0  # the motion frame rate every feature is delivered at
 
 # %% auto #0
 __all__ = ['FPS', 'AUDIO_CACHE_VERSION', 'load_audio', 'prepare_wave', 'beat_times', 'click_track', 'synth_beat_track',
-           'natural_frames', 'fit_frames', 'AudioFeatures', 'LibrosaFeatures', 'hann', 'stft', 'mel_filters', 'log_mel',
-           'onset_strength', 'mfcc', 'localmax', 'peak_pick', 'onset_peaks', 'estimate_tempo', 'estimate_tuning',
-           'cqt_magnitude', 'chroma_cens', 'track_beats', 'audio_cache_dir', 'audio_cache_key',
+           'natural_frames', 'fit_frames', 'AudioFeatures', 'LibrosaFeatures', 'audio_cache_dir', 'audio_cache_key',
            'cached_features_with_mask', 'resample_frames', 'EncodecFeatures', 'load_encodec', 'tiny_encodec',
            'load_clap', 'ClapFeatures', 'tiny_clap', 'get_audio_features', 'fit_audio_stats']
 
@@ -192,267 +191,6 @@ class LibrosaFeatures(AudioFeatures):
         return dict(envelope=slice(0, 1), mfcc=slice(1, m), chroma=slice(m, c), peak=slice(c, c + 1), beat=slice(c + 1, c + 2))
     def settings(self) -> dict: return {"name": self.name, **asdict(self)}
 
-# %% ../nbs/04a_audio.ipynb #6e8a0055
-def _tiny(x) -> float: return float(np.finfo(np.result_type(x, np.float32)).tiny)   # librosa.util.tiny
-
-def hann(n: int, periodic: bool = True) -> np.ndarray:
-    "Hann window (n,) float64, periodic (for FFTs) or symmetric: `scipy.signal.get_window('hann', n)`, same numbers."
-    if n <= 1: return np.ones(n)
-    return (0.5 + 0.5 * np.cos(np.linspace(-np.pi, np.pi, n + 1 if periodic else n)))[:n]
-
-def stft(y: np.ndarray, n_fft: int, hop: int, window: str = "hann") -> np.ndarray:
-    "Centred, zero-padded STFT -> complex64 (1 + n_fft//2, 1 + len(y)//hop): `librosa.stft(center=True)`; window 'hann' or 'ones'."
-    import scipy.fft   # here, not at the top: importing scipy's submodules costs a warm `dms demo` 0.6 s
-    win = hann(n_fft) if window == "hann" else np.ones(n_fft)                               # (n_fft,) float64
-    frames = np.lib.stride_tricks.sliding_window_view(np.pad(y, n_fft // 2), n_fft)[::hop].T  # (n_fft, t)
-    return scipy.fft.rfft(win[:, None] * frames, axis=0).astype(np.complex64)
-
-def _mel(f): # Slaney's mel scale: linear (3 mel per 200 Hz) below 1 kHz = 15 mel, logarithmic (27 mel per x6.4) above
-    f = np.asarray(f, float)
-    return np.where(f >= 1000.0, 15.0 + np.log(np.maximum(f, 1000.0) / 1000.0) / (np.log(6.4) / 27.0), f / (200.0 / 3))
-
-def _mel_hz(m):
-    m = np.asarray(m, float)
-    return np.where(m >= 15.0, 1000.0 * np.exp((np.log(6.4) / 27.0) * (m - 15.0)), (200.0 / 3) * m)
-
-def mel_filters(sr: float, n_fft: int, n_mels: int = 128) -> np.ndarray:
-    "Slaney-normalised triangular mel filters (n_mels, 1 + n_fft//2) float32 over 0..sr/2: `librosa.filters.mel`."
-    fft_f = np.fft.rfftfreq(n=n_fft, d=1.0 / sr)
-    mel_f = _mel_hz(np.linspace(_mel(0.0), _mel(sr / 2.0), n_mels + 2))                   # band edges (n_mels + 2,)
-    ramps, width = np.subtract.outer(mel_f, fft_f), np.diff(mel_f)
-    w = np.zeros((n_mels, len(fft_f)), np.float32)
-    for i in range(n_mels): w[i] = np.maximum(0, np.minimum(-ramps[i] / width[i], ramps[i + 2] / width[i + 1]))
-    w *= (2.0 / (mel_f[2:n_mels + 2] - mel_f[:n_mels]))[:, None]                          # constant energy per band
-    return w
-
-# %% ../nbs/04a_audio.ipynb #96546270
-def log_mel(y: np.ndarray, sr: float, hop: int, n_fft: int = 2048, n_mels: int = 128) -> np.ndarray:
-    "Log-power mel spectrogram (n_mels, t) float32, 80 dB range: `power_to_db(melspectrogram(y=y, ...))`."
-    S = np.abs(stft(y, n_fft, hop)) ** 2.0                                                 # (f, t) power
-    M = np.einsum("...ft,mf->...mt", S, mel_filters(sr, n_fft, n_mels), optimize=True)     # librosa's contraction
-    db = 10.0 * np.log10(np.maximum(1e-10, M))                                             # ref = 1.0: 0 dB
-    return np.maximum(db, db.max() - 80.0)
-
-def onset_strength(S: np.ndarray, hop: int, n_fft: int = 2048) -> np.ndarray:
-    "Spectral flux (t,) of a log-mel spectrogram: mean positive rise, centred: `librosa.onset.onset_strength(S=S)`."
-    env = np.maximum(0.0, S[..., 1:] - S[..., :-1]).mean(axis=-2)
-    return np.pad(env, (1 + n_fft // (2 * hop), 0))[: S.shape[-1]]
-
-def mfcc(S: np.ndarray, n_mfcc: int = 20) -> np.ndarray:
-    "MFCC (n_mfcc, t): orthonormal DCT-II of a log-mel spectrogram over the mel axis: `librosa.feature.mfcc(S=S)`."
-    import scipy.fft
-    return scipy.fft.dct(S, axis=-2, type=2, norm="ortho")[..., :n_mfcc, :]
-
-# %% ../nbs/04a_audio.ipynb #2bd3d0bd
-def localmax(x: np.ndarray) -> np.ndarray:
-    "x[i] > x[i-1] and x[i] >= x[i+1] (never the first; the last if above its neighbour): `librosa.util.localmax`."
-    out = np.zeros(len(x), bool)
-    out[1:-1] = (x[1:-1] > x[:-2]) & (x[1:-1] >= x[2:])
-    if len(x) > 1: out[-1] = x[-1] > x[-2]
-    return out
-
-def _mean(seg) -> float:   # librosa's numba kernel: a sequential sum in the array's dtype, divided in float64
-    s = seg.dtype.type(0)
-    for v in seg: s += v
-    return float(s) / len(seg)
-
-def peak_pick(x: np.ndarray, pre_max: int, post_max: int, pre_avg: int, post_avg: int, delta: float, wait: int) -> np.ndarray:
-    "Frames n where x[n] is the maximum of x[n-pre_max:n+post_max] and >= its local mean + delta, then skip `wait`."
-    peaks, n_x = np.zeros(len(x), bool), len(x)
-    peaks[0] = x[0] >= x[:min(post_max, n_x)].max() and x[0] >= _mean(x[:min(post_avg, n_x)]) + delta
-    n = wait + 1 if peaks[0] else 1
-    while n < n_x:
-        if x[n] == x[max(0, n - pre_max):min(n + post_max, n_x)].max() and \
-                x[n] >= _mean(x[max(0, n - pre_avg):min(n + post_avg, n_x)]) + delta:
-            peaks[n] = True; n += wait + 1
-        else: n += 1
-    return np.flatnonzero(peaks)
-
-def onset_peaks(env: np.ndarray, sr: float, hop: int) -> np.ndarray:
-    "Onset frames of an envelope (t,) scaled to [0, 1]: 30 ms maximum, 100 ms mean, delta 0.07: `librosa.onset.onset_detect`."
-    e = env - env.min()
-    e /= e.max() + _tiny(e)
-    if not e.any() or not np.isfinite(e).all(): return np.array([], dtype=int)
-    frames = lambda s, extra=0: int(np.ceil(s * sr // hop + extra))                        # librosa's ms -> frames
-    return peak_pick(e, frames(0.03), frames(0.0, 1), frames(0.10), frames(0.10, 1), 0.07, frames(0.03))
-
-# %% ../nbs/04a_audio.ipynb #834af002
-def estimate_tempo(env: np.ndarray, sr: float, hop: int, start_bpm: float = 120.0, ac_size: float = 8.0,
-                   max_tempo: float = 320.0) -> float:
-    "Tempo (BPM) of an onset envelope (t,): the mean autocorrelation tempogram under a log-normal prior: `librosa.feature.tempo`."
-    import scipy.fft
-    win, n = int(np.floor(ac_size * sr / hop)), len(env)                                  # 8 s of lags
-    padded = np.pad(env, win // 2, mode="linear_ramp", end_values=[0, 0])
-    x = np.lib.stride_tricks.sliding_window_view(padded, win).T[:, :n]                    # (win, t) centred frames
-    x = x * hann(win)[:, None]
-    F = scipy.fft.rfft(x, n=scipy.fft.next_fast_len(2 * win - 1, real=True), axis=0)
-    ac = scipy.fft.irfft(F.real ** 2 + F.imag ** 2, n=scipy.fft.next_fast_len(2 * win - 1, real=True), axis=0)[:win]
-    peak = np.abs(ac).max(axis=0, keepdims=True); peak[peak < _tiny(ac)] = 1.0
-    tg = (ac / peak).mean(axis=-1)                                                         # (win,) per lag
-    bpms = np.full(win, np.inf); bpms[1:] = 60.0 * sr / (hop * np.arange(1.0, win))       # lag -> BPM
-    logprior = -0.5 * (np.log2(bpms) - np.log2(start_bpm)) ** 2
-    logprior[:int(np.argmax(bpms < max_tempo))] = -np.inf
-    return float(bpms[np.argmax(np.log1p(1e6 * tg) + logprior)])
-
-# %% ../nbs/04a_audio.ipynb #7c4774aa
-def _parabolic_shift(S: np.ndarray) -> np.ndarray:
-    "Sub-bin offset of the vertex of the parabola through each bin and its neighbours (f, t); 0 at the edges."
-    a = (S[2:] + S[:-2]).astype(np.float64) - 2 * S[1:-1].astype(np.float64)   # librosa's kernel mixes float32 and float64
-    b = (S[2:] - S[:-2]).astype(np.float64) / 2
-    shift = np.zeros_like(S)
-    with np.errstate(divide="ignore", invalid="ignore"): shift[1:-1] = np.where(np.abs(b) >= np.abs(a), 0.0, -b / a)
-    return shift
-
-def estimate_tuning(y: np.ndarray, sr: float, bins_per_octave: int, n_fft: int = 2048) -> float:
-    "Deviation from A440 in fractions of a bin, from spectral peaks of 150-4000 Hz: `librosa.estimate_tuning` (piptrack)."
-    S = np.abs(stft(y, n_fft, n_fft // 4))                                                 # (f, t) magnitude
-    f = np.fft.rfftfreq(n=n_fft, d=1.0 / sr)
-    shift = _parabolic_shift(S)
-    loud = S * (S > 0.1 * S.max(axis=0, keepdims=True))                                    # within 20 dB of the frame's peak
-    lmax = np.zeros_like(S, dtype=bool)
-    lmax[1:-1] = (loud[1:-1] > loud[:-2]) & (loud[1:-1] >= loud[2:]); lmax[-1] = loud[-1] > loud[-2]
-    idx = np.nonzero(((150.0 <= f) & (f < min(4000.0, sr / 2.0)))[:, None] & lmax)
-    pitch, mag = np.zeros_like(S), np.zeros_like(S)
-    pitch[idx] = (idx[0] + shift[idx]) * float(sr) / n_fft
-    mag[idx] = S[idx] + (0.5 * np.gradient(S, axis=0) * shift)[idx]
-    voiced = pitch > 0
-    freqs = pitch[(mag >= (np.median(mag[voiced]) if voiced.any() else 0.0)) & voiced]   # the louder half of the peaks
-    if not freqs.any(): return 0.0
-    residual = np.mod(bins_per_octave * np.log2(freqs / (440.0 / 16)), 1.0)
-    residual[residual >= 0.5] -= 1.0
-    counts, edges = np.histogram(residual, np.linspace(-0.5, 0.5, 101))                   # 0.01-bin resolution
-    return float(edges[np.argmax(counts)])
-
-# %% ../nbs/04a_audio.ipynb #049d557e
-_CQT_FILTERS: dict = {}   # CQT filter banks by (rate, frequencies, scale): the same arguments, built once
-
-def _wavelet_fft(sr: float, freqs: np.ndarray, alpha: np.ndarray, scale: float, sparsity: float = 0.01):
-    "Sparse FFT (n_filters, 1 + n_fft//2) complex64 of L1-normalised Hann-windowed complex sinusoids, and n_fft."
-    import scipy.fft, scipy.sparse
-    key = (float(sr), freqs.tobytes(), alpha.tobytes(), float(scale))
-    if key in _CQT_FILTERS: return _CQT_FILTERS[key]
-    lengths = (1.0 / alpha) * sr / freqs                                                   # Q sr / f samples
-    sigs = []
-    for ilen, fr in zip(lengths, freqs):
-        phase = np.arange(-ilen // 2, ilen // 2, dtype=float) * 2 * np.pi * fr / sr
-        sig = (np.cos(phase) + 1j * np.sin(phase)) * hann(len(phase))
-        sigs.append(sig / np.abs(sig).sum())
-    n_fft = int(2.0 ** np.ceil(np.log2(max(lengths))))
-    basis = np.stack([np.pad(s, ((n_fft - len(s)) // 2, n_fft - len(s) - (n_fft - len(s)) // 2)) for s in sigs]).astype(np.complex64)
-    basis *= lengths[:, None] / float(n_fft)
-    fb = scipy.fft.fft(basis, n=n_fft, axis=1)[:, :n_fft // 2 + 1]
-    # keep the largest coefficients of each row holding 99% of its L1 mass (librosa's sparsity=0.01)
-    mags = np.abs(fb); srt = np.sort(mags, axis=1)
-    cut = srt[np.arange(len(fb)), np.argmin(np.cumsum(srt / mags.sum(axis=1, keepdims=True), axis=1) < sparsity, axis=1)]
-    fb = scipy.sparse.csr_matrix(np.where(mags >= cut[:, None], fb, 0).astype(np.complex64))
-    fb[:] *= scale                                                                         # librosa scales in place
-    if len(_CQT_FILTERS) >= 512: _CQT_FILTERS.pop(next(iter(_CQT_FILTERS)))               # bounded: tunings vary
-    _CQT_FILTERS[key] = fb, n_fft
-    return fb, n_fft
-
-def _halve(y: np.ndarray, factor: int) -> np.ndarray:
-    "Downsample by `factor` with soxr (HQ), fixed to ceil(n/factor) samples, amplitude x sqrt(factor): librosa's `resample(scale=True)`."
-    n = int(np.ceil(len(y) / factor))
-    z = soxr.resample(y, factor, 1, quality="soxr_hq")
-    z = z[:n] if len(z) >= n else np.pad(z, (0, n - len(z)))
-    z /= np.sqrt(1.0 / factor)
-    return z.astype(y.dtype)
-
-# %% ../nbs/04a_audio.ipynb #729fb4ca
-def cqt_magnitude(y: np.ndarray, sr: float, hop: int, n_bins: int, bins_per_octave: int, tuning: float) -> np.ndarray:
-    "|CQT| (n_bins, t) float32 from C1, one octave at a time from the top, halving the rate: `abs(librosa.cqt(...))`."
-    bpo, n_oct = bins_per_octave, int(np.ceil(n_bins / bins_per_octave))
-    fmin = 440.0 * 2.0 ** ((24 - 69.0) / 12.0) * 2.0 ** (tuning / bpo)                    # C1, tuned
-    ratios = 2.0 ** (np.arange(0, bpo, dtype=float) / bpo)
-    freqs = np.sort(np.multiply.outer(2.0 ** np.arange(n_oct), ratios).flatten()[:n_bins]) * fmin
-    logf = np.log2(freqs); bpo_f = np.empty_like(freqs)                                    # local bins per octave
-    bpo_f[0], bpo_f[-1], bpo_f[1:-1] = 1 / (logf[1] - logf[0]), 1 / (logf[-1] - logf[-2]), 2 / (logf[2:] - logf[:-2])
-    alpha = (2.0 ** (2 / bpo_f) - 1) / (2.0 ** (2 / bpo_f) + 1)                           # relative bandwidth = 1/Q
-    cutoff = max(freqs * (1 + 0.5 * 1.50018310546875 / (1.0 / alpha)))                    # Hann window bandwidth
-    twos = (hop & -hop).bit_length() - 1                                                   # factors of 2 in hop
-    early = min(max(0, int(np.ceil(np.log2(sr / 2.0 / cutoff)) - 1) - 1), max(0, twos - n_oct + 1))
-    if early > 0: y, sr, hop = _halve(y, 2 ** early), sr / float(2 ** early), hop // 2 ** early   # top octave needs no more
-    resp, my_y, my_sr, my_hop = [], y, sr, hop
-    for i in range(n_oct):
-        sl = slice(-bpo, None) if i == 0 else slice(-bpo * (i + 1), -bpo * i)
-        fb, n_fft = _wavelet_fft(my_sr, freqs[sl], alpha[sl], np.sqrt(sr / my_sr))
-        resp.append(fb.dot(stft(my_y, n_fft, my_hop, window="ones")))                      # (bpo, t_i)
-        if my_hop % 2 == 0: my_hop, my_sr, my_y = my_hop // 2, my_sr / 2.0, _halve(my_y, 2)
-    cols = min(r.shape[-1] for r in resp)
-    V = np.concatenate([r[:, :cols] for r in resp[::-1]])[-n_bins:].astype(np.complex64)  # low octaves first
-    V /= np.sqrt((1.0 / alpha) * sr / freqs)[:, None]                                      # scale=True: / sqrt(length)
-    return np.abs(V)
-
-# %% ../nbs/04a_audio.ipynb #d76087fb
-def _normalize(S: np.ndarray, p: float, axis: int = 0) -> np.ndarray:
-    "S / its L-p norm along `axis` (norms below float tiny left as 1), in S's dtype: `librosa.util.normalize`."
-    mag = np.abs(S).astype(float)
-    norm = mag.max(axis=axis, keepdims=True) if p == np.inf else np.sum(mag ** p, axis=axis, keepdims=True) ** (1.0 / p)
-    norm[norm < _tiny(S)] = 1.0
-    out = np.empty_like(S); out[:] = S / norm
-    return out
-
-def chroma_cens(y: np.ndarray, sr: float, hop: int, n_chroma: int = 12, n_octaves: int = 7, smooth: int = 41) -> np.ndarray:
-    "Chroma energy normalised statistics (n_chroma, t) (Mueller 2005): `librosa.feature.chroma_cens(y=y, ...)`."
-    import scipy.ndimage
-    bpo = 36                                                                               # CQT bins per octave
-    if n_chroma < 1 or bpo % n_chroma: raise ValueError(f"n_chroma must divide {bpo} CQT bins per octave, got {n_chroma}")
-    C = cqt_magnitude(y, sr, hop, n_octaves * bpo, bpo, estimate_tuning(y, sr, bpo))        # (7 * 36, t)
-    merge = bpo // n_chroma                                                                # CQT bins per chroma bin
-    fold = np.roll(np.repeat(np.eye(n_chroma), merge, axis=1), -(merge // 2), axis=1)      # bins centred on each class
-    fold = np.tile(fold, n_octaves)[:, :C.shape[0]].astype(np.float32)                     # C1 is pitch class 0
-    chroma = np.maximum(np.einsum("cf,...ft->...ct", fold, C, optimize=True), 0.0)
-    chroma = _normalize(chroma, 1)
-    quant = np.zeros_like(chroma)
-    for step in (0.4, 0.2, 0.1, 0.05): quant += (chroma > step) * 0.25                    # 4-step log-like quantizer
-    win = hann(smooth + 2, periodic=False)
-    return _normalize(scipy.ndimage.convolve(quant, (win / np.sum(win))[None, :], mode="constant"), 2)
-
-# %% ../nbs/04a_audio.ipynb #a8425780
-def track_beats(env: np.ndarray, sr: int, hop_length: int, start_bpm: float = 120.0, tightness: float = 100.0) -> np.ndarray:
-    "Beat frames of an onset envelope (t,): `librosa.beat.beat_track(onset_envelope=env, ...)`, the same frames, without librosa."
-    import math
-    if not env.any(): return np.array([], dtype=int)
-    bpm = estimate_tempo(env, sr, hop_length, start_bpm)
-    fpb = float(np.round(float(sr) / hop_length * 60.0 / bpm))             # frames per beat
-    onset = (env / (env.std(ddof=1, axis=-1, keepdims=True) + _tiny(env))).astype(np.float64).tolist()
-    n, r = len(onset), int(fpb)
-    # local score: librosa's same-mode convolution with a Gaussian of +-fpb frames, summed in its order
-    window = np.exp(-0.5 * (np.arange(-fpb, fpb + 1) * 32.0 / fpb) ** 2).tolist()
-    K = len(window); local = [0.0] * n
-    for i in range(n):
-        s = 0.0
-        for k in range(max(0, i + K // 2 - n + 1), min(i + K // 2, K)): s += window[k] * onset[i + K // 2 - k]
-        local[i] = s
-    # dynamic programme: the best predecessor 1/2 to 2 beats back, penalised by the log-tempo deviation
-    thresh, first, log_fpb = 0.01 * max(local), True, math.log(fpb)
-    cum, back = [0.0] * n, [-1] * n
-    lo_off, hi_off = int(np.round(fpb / 2)), int(2 * fpb) + 1
-    for i in range(n):
-        best, loc_best = -math.inf, -1
-        for loc in range(i - lo_off, i - hi_off, -1):
-            if loc < 0: break
-            score = cum[loc] - float(np.float32(tightness)) * (math.log(i - loc) - log_fpb) ** 2
-            if score > best: best, loc_best = score, loc
-        cum[i] = local[i] + best if loc_best >= 0 else local[i]
-        if first and local[i] < thresh: back[i] = -1
-        else: back[i], first = loc_best, False
-    # the last beat: the last local maximum of the cumulative score above half their median; then backtrack
-    cum_a, local_a = np.array(cum), np.array(local)
-    peak = localmax(cum_a)
-    threshold = 0.5 * float(np.ma.getdata(np.ma.median(np.ma.masked_array(cum_a, mask=~peak))))
-    tail = next((j for j in range(n - 1, -1, -1) if peak[j] and cum_a[j] >= threshold), n - 1)
-    beats = np.zeros(n, bool); j = tail
-    while j >= 0: beats[j] = True; j = back[j]
-    # trim weak leading and trailing beats (librosa's trim=True)
-    smooth = np.convolve(local_a[beats], np.hanning(5))[2: n + 2]
-    cut = 0.5 * float((smooth ** 2).mean()) ** 0.5
-    j = 0
-    while j < n and local_a[j] <= cut: beats[j] = False; j += 1
-    j = n - 1
-    while j >= 0 and local_a[j] <= cut: beats[j] = False; j -= 1
-    return np.flatnonzero(beats)
-
 # %% ../nbs/04a_audio.ipynb #3f933ae1
 @patch
 def compute(self: LibrosaFeatures, wave: np.ndarray, sample_rate: int) -> np.ndarray:
@@ -475,15 +213,16 @@ def audio_cache_dir(cache=None) -> Path | None:
     return cache_dir("audio", cache)
 
 def _code_version(module: str) -> str:
-    "The source of `module` and the versions of the libraries behind the features (read without importing them)."
+    "The sources of `module` and of dms.spectral (the signal processing behind the features) and the versions of the libraries behind them (read without importing them)."
     import sys
     from importlib.metadata import version, PackageNotFoundError
     def v(pkg):
         try: return version(pkg)
         except PackageNotFoundError: return None
-    src = getattr(sys.modules.get(module), "__file__", None)
-    code = hashlib.blake2b(Path(src).read_bytes(), digest_size=8).hexdigest() if src else module
-    return json.dumps([code, v("librosa"), v("numpy"), v("soxr")])
+    def code(m):
+        src = getattr(sys.modules.get(m), "__file__", None)
+        return hashlib.blake2b(Path(src).read_bytes(), digest_size=8).hexdigest() if src else m
+    return json.dumps([code(module), code("dms.spectral"), v("librosa"), v("numpy"), v("soxr")])
 
 def audio_cache_key(features: AudioFeatures, wave: np.ndarray, sample_rate: int, num_frames: int, **extra) -> str | None:
     "Content key of `features` of `wave` at `sample_rate` over `num_frames` frames (+ `extra` settings); None without `settings`."
