@@ -485,6 +485,8 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                                                                                         'dms/global_motion.py'),
                                    'dms.global_motion.GlobalMotionPredictor.normalized_body': ( 'global.html#globalmotionpredictor.normalized_body',
                                                                                                 'dms/global_motion.py'),
+                                   'dms.global_motion.GlobalMotionPredictor.planted_foot_loss': ( 'global.html#globalmotionpredictor.planted_foot_loss',
+                                                                                                  'dms/global_motion.py'),
                                    'dms.global_motion.GlobalMotionPredictor.set_normalizer': ( 'global.html#globalmotionpredictor.set_normalizer',
                                                                                                'dms/global_motion.py'),
                                    'dms.global_motion.TemporalBlock': ('global.html#temporalblock', 'dms/global_motion.py'),

@@ -33,12 +33,14 @@ class GlobalConfig:
     out_features: int = 8       # root rot-vel, x-vel, z-vel, height, 4 contacts (normalized)
     loss_weight: float = 10.0   # weight of the SmoothL1 loss (PAPER_NOTES)
     xz_weight: float = 1.0      # extra weight of the two xz-velocity outputs
+    foot_weight: float = 0.0    # weight of the planted-foot loss: ankles and toes the data has in contact must not slide
     codes: str = "gpvc"         # feature letter codes of the full vectors fill_root receives
     skeleton: str = "smplx52"   # skeleton of those features
 
     def __post_init__(self):
         if self.dim % self.heads: raise ValueError(f"GlobalConfig.dim ({self.dim}) must be divisible by heads ({self.heads})")
         if self.kernel % 2 == 0: raise ValueError(f"GlobalConfig.kernel must be odd, got {self.kernel}")
+        if not self.foot_weight >= 0: raise ValueError(f"GlobalConfig.foot_weight must be >= 0, got {self.foot_weight!r}")
 
     @classmethod
     def tiny(cls, **kw): return global_config("tiny", **kw)
@@ -163,6 +165,9 @@ def trajectory_metrics(model: GlobalMotionPredictor, features: list, window: int
                 root_err_end_per_m=float(end.sum() / max(dist.sum(), 1e-6)), path_length_m=float(dist.mean()), windows=len(end), paths=paths)
 
 # %% ../nbs/05a_global.ipynb #ee97cd18
+from .representation import recover_from_ric
+from .skeleton import get_skeleton
+
 def global_step(model: GlobalMotionPredictor, batch: torch.Tensor, tokenizer=None, recon_prob: float = 0.5) -> dict:
     """The `step_fn` for `dms.train.fit`: raw windows (b, t, D) -> {'loss', 'xz', 'aux'}. With a `tokenizer`, a
     fraction `recon_prob` of the batches feeds the tokenizer's reconstruction as input (targets stay the true ones),
@@ -175,7 +180,27 @@ def global_step(model: GlobalMotionPredictor, batch: torch.Tensor, tokenizer=Non
     pred, tgt = model(body_inputs(inp, cfg)), body_targets(body, cfg)  # (b, t, 8)
     err = F.smooth_l1_loss(pred, tgt, reduction="none").mean((0, 1))  # (8,)
     w = torch.ones_like(err); w[1:3] = cfg.xz_weight
-    return dict(loss=cfg.loss_weight * (err * w).sum() / w.sum(), xz=float(err[1:3].mean().detach()), aux=float(torch.cat([err[:1], err[3:]]).mean().detach()))
+    out = dict(loss=cfg.loss_weight * (err * w).sum() / w.sum(), xz=float(err[1:3].mean().detach()), aux=float(torch.cat([err[:1], err[3:]]).mean().detach()))
+    if cfg.foot_weight > 0:
+        foot = model.planted_foot_loss(inp, body, pred)
+        out.update(loss=out["loss"] + cfg.foot_weight * foot, foot=float(foot.detach()))
+    return out
+
+@patch
+def planted_foot_loss(self: GlobalMotionPredictor, inp: torch.Tensor, body: torch.Tensor, pred: torch.Tensor) -> torch.Tensor:
+    """Horizontal speed (m/s, Huber) of the ankles and toes that the data `body` has in contact, when the local motion
+    `inp` is carried by the predicted root velocity `pred[..., 1:3]` (all normalized, (b, t, .)): a root that travels
+    further than the planted foot allows makes that foot slide."""
+    lay, sk = _body_layout(self.cfg), get_skeleton(self.cfg.skeleton)
+    raw = inp * self.norm_std + self.norm_mean                                      # (b, t, 137) raw body features
+    xz = pred[..., 1:3] * self.norm_std[1:3] + self.norm_mean[1:3]
+    raw = torch.cat([raw[..., :1], xz, raw[..., 3:]], -1)
+    feet = list(sk.feet)
+    p = recover_from_ric(raw, len(lay.joints))[..., feet, :]                         # (b, t, 4, 3)
+    v = torch.diff(p[..., [0, 2]], dim=1) * sk.fps                                   # (b, t-1, 4, 2)
+    contact = (body[..., lay.contact] * self.norm_std[lay.contact] + self.norm_mean[lay.contact])[:, :-1]   # (b, t-1, 4)
+    speed = F.smooth_l1_loss(v, torch.zeros_like(v), reduction="none", beta=0.05).sum(-1)
+    return (speed * contact).sum() / contact.sum().clamp_min(1.0)
 
 # %% ../nbs/05a_global.ipynb #b4ad90db
 from .train import TrainConfig, TrainResult, fit
