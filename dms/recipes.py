@@ -550,7 +550,7 @@ def model_card(folder=None) -> str:
         lines.append(f"## {part} ({size:.2f} MB)")
         stamp = meta.get("parts", {}).get(part)
         if stamp: lines += ["",
-                            f"preset `{stamp.get('preset')}`, data `{stamp.get('data')}`, train {stamp.get('train')}"]
+                            f"preset `{stamp.get('preset')}`, data `{stamp.get('data')}`" + (f", model {stamp['model']}" if stamp.get('model') else "") + f", train {stamp.get('train')}"]
         flat = {**m, **{f"{k}_{k2}": v2 for k, v in m.items() if isinstance(v, dict) and k != "config"
                         for k2, v2 in v.items()}}                  # the generator nests train/heldout scores
         scalars = {k: v for k, v in flat.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
