@@ -12,7 +12,7 @@ import soundfile as sf
 import soxr
 import torch
 from fastcore.basics import patch
-from .core import check_array, get_logger, atomic_write, module_device, cache_dir
+from .core import check_array, get_logger, atomic_write, module_device, cache_dir, source_hash
 from .spectral import log_mel, onset_strength, mfcc, chroma_cens, onset_peaks, track_beats   # no librosa, no numba
 
 _log = get_logger("audio")
@@ -20,9 +20,10 @@ FPS = 30.0  # the motion frame rate every feature is delivered at
 
 # %% auto #0
 __all__ = ['FPS', 'AUDIO_CACHE_VERSION', 'load_audio', 'prepare_wave', 'beat_times', 'click_track', 'synth_beat_track',
-           'natural_frames', 'fit_frames', 'AudioFeatures', 'LibrosaFeatures', 'audio_cache_dir', 'audio_cache_key',
-           'cached_features_with_mask', 'resample_frames', 'EncodecFeatures', 'load_encodec', 'tiny_encodec',
-           'load_clap', 'ClapFeatures', 'tiny_clap', 'get_audio_features', 'fit_audio_stats']
+           'natural_frames', 'fit_frames', 'AudioFeatures', 'LibrosaFeatures', 'audio_cache_dir',
+           'feature_code_version', 'audio_cache_key', 'cached_features_with_mask', 'resample_frames', 'EncodecFeatures',
+           'load_encodec', 'tiny_encodec', 'load_clap', 'ClapFeatures', 'tiny_clap', 'get_audio_features',
+           'fit_audio_stats']
 
 # %% ../nbs/04a_audio.ipynb #c4e63129
 def _source_name(src) -> str:
@@ -212,17 +213,13 @@ def audio_cache_dir(cache=None) -> Path | None:
     "The audio-feature cache folder: `cache`, else `$DMS_CACHE/audio`, else `~/.cache/dms/audio`; None for `cache=False`."
     return cache_dir("audio", cache)
 
-def _code_version(module: str) -> str:
-    "The sources of `module` and of dms.spectral (the signal processing behind the features) and the versions of the libraries behind them (read without importing them)."
-    import sys
+def feature_code_version(features) -> str:
+    "What the numbers of `features` depend on besides its settings: the sources of its module and of dms.spectral (the signal processing behind them) and the versions of librosa, numpy and soxr (read without importing them)."
     from importlib.metadata import version, PackageNotFoundError
     def v(pkg):
         try: return version(pkg)
         except PackageNotFoundError: return None
-    def code(m):
-        src = getattr(sys.modules.get(m), "__file__", None)
-        return hashlib.blake2b(Path(src).read_bytes(), digest_size=8).hexdigest() if src else m
-    return json.dumps([code(module), code("dms.spectral"), v("librosa"), v("numpy"), v("soxr")])
+    return json.dumps([source_hash(type(features).__module__), source_hash("dms.spectral"), v("librosa"), v("numpy"), v("soxr")])
 
 def audio_cache_key(features: AudioFeatures, wave: np.ndarray, sample_rate: int, num_frames: int, **extra) -> str | None:
     "Content key of `features` of `wave` at `sample_rate` over `num_frames` frames (+ `extra` settings); None without `settings`."
@@ -230,7 +227,7 @@ def audio_cache_key(features: AudioFeatures, wave: np.ndarray, sample_rate: int,
     if settings is None or type(features).settings is AudioFeatures.settings: return None   # no real settings to key on
     w = np.ascontiguousarray(wave, np.float32)
     h = hashlib.blake2b(json.dumps([AUDIO_CACHE_VERSION, settings(), int(sample_rate), int(num_frames), extra,
-                                    _code_version(type(features).__module__)], sort_keys=True, default=str).encode(), digest_size=16)
+                                    feature_code_version(features)], sort_keys=True, default=str).encode(), digest_size=16)
     h.update(f"{w.shape}".encode()); h.update(w.data)
     return h.hexdigest()
 

@@ -11,7 +11,7 @@ import torch
 
 # %% auto #0
 __all__ = ['seed_everything', 'pick_device', 'module_device', 'check_array', 'check_tensor', 'to_numpy', 'atomic_write',
-           'get_logger', 'pretrained_path', 'cache_dir']
+           'get_logger', 'pretrained_path', 'cache_dir', 'source_hash']
 
 # %% ../nbs/00_core.ipynb #3f355e69
 def seed_everything(seed: int) -> torch.Generator:
@@ -122,3 +122,15 @@ def cache_dir(kind: str, cache=None) -> Path | None:
         base = os.environ.get("DMS_CACHE")
         cache = Path(base) / kind if base else Path.home() / ".cache" / "dms" / kind
     return Path(cache)
+
+# %% ../nbs/00_core.ipynb #226c95d5
+_SOURCE_HASHES: dict = {}   # source file path -> its hash (read once per file and process)
+
+def source_hash(module: str) -> str:
+    """A short hash of `module`'s source file (imported if it is not yet; its name if it has no file), for cache
+    keys: editing the code behind a cached array gives new keys. The feature and audio caches key on it."""
+    import sys, hashlib, importlib
+    path = getattr(sys.modules.get(module) or importlib.import_module(module), "__file__", None)
+    if path is None: return module
+    if path not in _SOURCE_HASHES: _SOURCE_HASHES[path] = hashlib.blake2b(Path(path).read_bytes(), digest_size=8).hexdigest()
+    return _SOURCE_HASHES[path]

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from fastcore.basics import patch
-from .core import get_logger, cache_dir
+from .core import get_logger, cache_dir, source_hash
 # the record, the rest pose and the bundled set live in lower modules; re-exported so `from dms.data import ...` works
 from .record import NUM_JOINTS, Record, Clip, mirror_clip
 from .rest_pose import FINGER_ORDER, HAND_POSES, body_rest_offsets, finger_rotations
@@ -33,14 +33,6 @@ FEATURES_VERSION = "dms-features/1"   # part of every cache key; bump it when th
 def feature_cache_dir(cache=None) -> Path | None:
     "The folder of the feature cache: `cache`, else `$DMS_CACHE/features`, else `~/.cache/dms/features`; None for `cache=False`."
     return cache_dir("features", cache)
-
-_CODE_HASH = {}
-def _code_hash(module: str) -> str:
-    "A short hash of a module's source: a change to the code that computes features gives new cache keys."
-    if module not in _CODE_HASH:
-        import importlib
-        _CODE_HASH[module] = hashlib.blake2b(Path(importlib.import_module(module).__file__).read_bytes(), digest_size=8).hexdigest()
-    return _CODE_HASH[module]
 
 def cache_key(settings: dict, *arrays) -> str:
     "The content key of `arrays` computed with `settings` (a JSON-able dict)."
@@ -121,7 +113,7 @@ def record_features(rec: Record, codes: str = "gpvc", skeleton: str = "smplx52",
     if rec.skeleton != skeleton:
         raise ValueError(f"clip {rec.name!r} ({rec.path or rec.source or 'no file'}) has positions on {rec.skeleton!r} and "
                          f"no (T, {dim}) features; expected {skeleton!r} positions or {codes!r} features")
-    key = cache_key(dict(kind="motion", codes=codes, skeleton=skeleton, code=_code_hash("dms.representation")), rec.positions)
+    key = cache_key(dict(kind="motion", codes=codes, skeleton=skeleton, code=source_hash("dms.representation")), rec.positions)
     return cached_array(feature_cache_dir(cache), key, lambda: motion_features(rec.positions, codes, skeleton)).astype(np.float32)
 
 @patch
@@ -146,9 +138,10 @@ def audio(self: MotionDataset, i: int) -> tuple[np.ndarray, bool]:
                 f, v = with_mask(c.audio, c.sample_rate, num_frames=n) if with_mask else \
                     (af(c.audio, c.sample_rate, num_frames=n), np.ones(n, bool))
                 return np.concatenate([np.asarray(f, np.float32), np.asarray(v, np.float32)[:, None]], 1)
+            from dms.audio import feature_code_version
             settings = getattr(af, "settings", None)   # a front end without settings is not cached on disk
             key = settings and cache_key(dict(kind="audio", n=n, sr=int(c.sample_rate), front=settings(),
-                                              code=_code_hash(type(af).__module__)), c.audio)
+                                              code=feature_code_version(af)), c.audio)
             fv = cached_array(self.cache if key else None, key or "", compute)   # (n, audio_dim + 1): features, valid
             self._audio[i], self._audio_valid[i] = (fv[:, :-1].astype(np.float32), True), fv[:, -1] > 0.5
     return self._audio[i]
