@@ -4,6 +4,7 @@
 
 # %% ../nbs/02d_clean_feet.ipynb #34d01517
 from __future__ import annotations
+import math
 import numpy as np
 from .core import check_array
 from .skeleton import get_skeleton
@@ -52,30 +53,49 @@ def two_bone_ik(hip, knee, ankle, target) -> tuple[np.ndarray, np.ndarray]:
     return Kn, H + d[:, None] * u
 
 # %% ../nbs/02d_clean_feet.ipynb #ba050f1c
-def _pins(toe, contact, blend: int, floor: float) -> np.ndarray:
-    "Toe targets (t, 3): each contact run's mean spot (on the floor at least), blended in and out over `blend` frames."
-    t = len(toe); target, w = toe.copy(), np.zeros(t)
-    d = np.diff(np.concatenate([[0], contact.astype(int), [0]]))
-    for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
-        spot = toe[a:b].mean(0); spot[1] = max(spot[1], floor)
-        idx = np.arange(max(a - blend, 0), min(b + blend, t))
-        wk = np.clip(np.minimum(idx - (a - blend), (b - 1 + blend) - idx) / max(blend, 1), 0, 1)   # ramps at both ends
-        upd = wk > w[idx]; target[idx[upd]] = spot; w[idx[upd]] = wk[upd]
-    target = w[:, None] * target + (1 - w[:, None]) * toe
-    target[:, 1] = np.maximum(target[:, 1], floor)                                # never below the floor
+def _runs(mask) -> list[tuple[int, int]]:
+    "(start, end) of every run of True in the 1-d `mask`, end exclusive."
+    d = np.diff(np.concatenate([[0], np.asarray(mask, int), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+def _ramp(o, lo: int, hi: int, away_from: int, blend: int, step: float) -> np.ndarray:
+    "(hi - lo, 2) the offset `o` fading linearly to 0 over frames lo..hi-1 going away from frame `away_from`."
+    n = min(max(blend, math.ceil(float(np.linalg.norm(o)) / step)), hi - lo)   # frames to fade over, at most the gap
+    dist = np.abs(np.arange(lo, hi) - away_from)                                  # 1 next to the pinned run
+    return np.clip(1 - dist / (n + 1), 0, 1)[:, None] * o
+
+# %% ../nbs/02d_clean_feet.ipynb #aadf4de1
+def _toe_targets(toe, planted, low, blend: int, floor: float, lift: float, step: float) -> np.ndarray:
+    "Toe targets (t, 3): planted runs held over their mean spot, other low frames lifted, offsets ramped in the air."
+    target, off = toe.copy(), np.zeros((len(toe), 2))                            # off: horizontal (x, z) shift
+    runs = _runs(planted)
+    for a, b in runs: off[a:b] = toe[a:b][:, [0, 2]].mean(0) - toe[a:b][:, [0, 2]]   # pinned: no slide in the run
+    lifted = low & ~planted                                                      # low but moving: a dragged toe
+    target[lifted, 1] = np.maximum(target[lifted, 1], floor + lift)
+    edges = [0] + [e for run in runs for e in run] + [len(toe)]                  # free gaps between the runs
+    for lo, hi in zip(edges[::2], edges[1::2]):
+        if lo > 0 and hi > lo: off[lo:hi] += _ramp(off[lo - 1], lo, hi, lo - 1, blend, step)   # out of the run before
+        if hi < len(toe) and hi > lo: off[lo:hi] += _ramp(off[hi], lo, hi, hi, blend, step)     # into the run after
+    target[:, [0, 2]] += off
+    target[:, 1] = np.maximum(target[:, 1], floor)                               # never below the floor
     return target
 
 # %% ../nbs/02d_clean_feet.ipynb #c1542e4a
 def clean_feet(positions, skeleton="smplx52", fps: float = 30.0, height: float = 0.05, speed: float = 1.0,
-               min_frames: int = 3, blend: int = 3, floor: float = 0.0) -> np.ndarray:
-    "Positions (t, j, 3) with planted feet pinned and no foot below `floor`; only knees, ankles and toes move."
+               min_frames: int = 3, blend: int = 3, floor: float = 0.0, lift: float | None = None,
+               ramp_speed: float = 1.5) -> np.ndarray:
+    """Positions (t, j, 3) with planted toes held still, dragged toes lifted to `lift` (default 1.2 `height`) and no foot
+    below `floor`; pins fade in and out in the air at up to `ramp_speed` m/s. Only knees, ankles and toes move."""
     P = check_array(positions, "positions", ndim=3, min_len=2).astype(np.float64)
     sk = get_skeleton(skeleton)
     if P.shape[1] != sk.num_joints: raise ValueError(f"positions have {P.shape[1]} joints, skeleton {sk.name!r} has {sk.num_joints}")
-    contact, out = foot_contacts(P, sk, fps, height, speed, min_frames, floor), P.copy()
+    if ramp_speed <= 0: raise ValueError(f"ramp_speed must be > 0 m/s, got {ramp_speed}")
+    lift = 1.2 * height if lift is None else float(lift)
+    planted, out = foot_contacts(P, sk, fps, height, speed, min_frames, floor), P.copy()
     for k, (hip, knee, ankle, toe) in enumerate(leg_joints(sk)):
         foot = P[:, toe] - P[:, ankle]                                            # (t, 3) kept direction
-        toe_t = _pins(P[:, toe], contact[:, k], blend, floor)
+        low = P[:, toe, 1] < floor + height
+        toe_t = _toe_targets(P[:, toe], planted[:, k], low, blend, floor, lift, ramp_speed / fps)
         ankle_t = toe_t - foot; ankle_t[:, 1] = np.maximum(ankle_t[:, 1], floor)
         fix = np.abs(ankle_t - P[:, ankle]).max(-1) > 1e-7                        # frames that need a change
         if not fix.any(): continue

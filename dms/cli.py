@@ -284,8 +284,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--out", required=True, metavar="PATH", help="output file: " + " ".join(FORMATS))
     g.add_argument("--rig", choices=RIGS, default=None, help="joint names and rest pose of a .bvh/.glb: smplx (default), "
                    "mixamo (mixamorig:Hips, T-pose, cm) or unreal (pelvis, spine_01, A-pose, cm)")
-    g.add_argument("--clean-feet", action="store_true",
-                   help="pin planted feet and keep them above the floor (legs only change)")
+    g.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
+                   help="pin planted toes, lift toes dragged along the floor, keep feet above it (only knees, ankles and toes "
+                        "move; on by default, --no-clean-feet writes the raw decoded motion)")
     _sampling(g); _common(g); g.set_defaults(func=cmd_generate)
 
     _add_train(sub); _add_prepare(sub); _add_stream(sub)
@@ -301,8 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use at most this many test captions (default all)")
     e.add_argument("--steps", type=int, default=24, help="decoding steps (default 24)")
     e.add_argument("--out", metavar="PATH", default=None, help="also write the table: .json or .md")
-    e.add_argument("--clean-feet", action="store_true",
-                   help="score motion post-processed by clean feet (as generate --clean-feet)")
+    e.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
+                   help="score the motion as generate writes it, feet cleaned (default); --no-clean-feet scores the raw decoded motion")
     e.add_argument("--evaluator", metavar="DIR", default=None, help="evaluator folder (default CHECKPOINT/evaluator), or t2m:DIR for "
                    "Guo et al.'s HumanML3D evaluator from your own checkpoints/t2m and glove files (with --data humanml3d:DIR)")
     _data_options(e); _common(e); e.set_defaults(func=cmd_evaluate)

@@ -22,7 +22,7 @@ class Motion:
     positions: np.ndarray            # (T, J, 3) float32 global joint positions
     fps: float = 30.0                # frames per second
     skeleton: str = "smplx52"        # registered skeleton name (its joint count must match J)
-    features: np.ndarray | None = None   # optional (T-1, D) features the positions came from / map to
+    features: np.ndarray | None = None   # optional (T-1, D) features the positions came from (before any clean_feet) / map to
     conditions: dict = field(default_factory=dict)   # text, audio path, spans, seed, ...: whatever produced it
 
     def __post_init__(self):

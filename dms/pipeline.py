@@ -258,8 +258,8 @@ def timeline_spans(timeline) -> list:
 def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, timeline=None, part_text=None, negative_text=None,
           steps: int | None = None, guidance: float | None = None, temperature: float | None = None, seed: int = 0,
           use_critic: bool | None = None, sample_rate=None, top_k=None, top_p=None, progress: bool = False,
-          clean_feet: bool = False, cfg: SampleConfig | None = None) -> Motion:
-    "Generate a `Motion` from any mix of text, per-part text, audio and a timeline of spans (`clean_feet`: pin planted feet)."
+          clean_feet: bool = True, cfg: SampleConfig | None = None) -> Motion:
+    "Generate a `Motion` from any mix of text, per-part text, audio and a timeline of spans (`clean_feet=False`: the raw decoded motion, feet uncleaned)."
     from dms.sampling import iter_long, window_starts, TimelineText, sample_config
     from tqdm.auto import tqdm
     seconds = self._check_seconds(seconds, timeline)
@@ -312,8 +312,8 @@ def align_xz(moving: np.ndarray, fixed: np.ndarray, frames: int = 8, joints=None
 @patch
 def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_text=None, audio=None, sample_rate=None,
           steps: int = 24, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
-          blend: int = 4) -> Motion:
-    "Regenerate `frames=(start, end)` (default: all) of `parts` of `motion` under new conditions."
+          blend: int = 4, clean_feet: bool = True) -> Motion:
+    "Regenerate `frames=(start, end)` (default: all) of `parts` of `motion` under new conditions (feet cleaned from `start` on if the body is edited)."
     from dms.representation import split_parts, merge_parts
     if not isinstance(motion, Motion): motion = Motion(check_array(motion, "motion", ndim=3))
     parts = self.streams if parts is None else (parts,) if isinstance(parts, str) else tuple(parts)   # None: every stream
@@ -350,6 +350,9 @@ def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_tex
     spliced = merge_parts(old_p, self.codes, self.skeleton)
     out = self.to_motion(spliced, T, dict(motion.conditions, edit=dict(frames=(a, b), parts=parts, text=text, seed=seed)))
     out.positions = align_xz(out.positions, motion.positions, frames=max(a, 8))          # back into the original's frame
+    if clean_feet and "body" in parts:                                                 # a hands-only edit keeps the legs
+        from dms.clean_feet import clean_feet as _clean
+        out.positions = _clean(out.positions, out.skeleton, out.fps); out.conditions["clean_feet"] = True
     out.positions[:a] = motion.positions[:a]                                           # the untouched prefix, exactly
     return out
 

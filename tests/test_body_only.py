@@ -159,10 +159,15 @@ def test_generate_from_a_body_only_pipeline(trained, tmp_path, capsys):
     from dms.pipeline import DMS
     pipe = DMS.from_pretrained(root)
     assert pipe.global_predictor is None and pipe.audio_features is None and pipe.streams == ("body",)
-    m = pipe(text="a person jumps", seconds=2.0, steps=4, seed=1)
+    m = pipe(text="a person jumps", seconds=2.0, steps=4, seed=1, clean_feet=False)
     assert m.positions.shape == (40, 22, 3) and m.fps == 20.0 and m.skeleton == "t2m22"
     assert m.features.shape == (40, 263)                           # HumanML3D features, for the field's t2m evaluator
     np.testing.assert_allclose(recover_from_ric(m.features), m.positions, atol=1e-5)
+    c = pipe(text="a person jumps", seconds=2.0, steps=4, seed=1)   # the default cleans the feet: only the legs below the hips
+    legs = [4, 5, 7, 8, 10, 11]
+    rest = [j for j in range(22) if j not in legs]
+    np.testing.assert_array_equal(c.positions[:, rest], m.positions[:, rest]); assert c.conditions["clean_feet"]
+    np.testing.assert_array_equal(c.features, m.features)          # features: the decoded ones, before clean feet
     with pytest.raises(ValueError, match="part_text keys must be among this pipeline's streams"):
         pipe(part_text={"left_hand": "waves"}, seconds=1.0, steps=2)
     with pytest.raises(ValueError, match="no audio path"):

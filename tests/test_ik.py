@@ -91,3 +91,25 @@ def test_clean_feet_moves_only_the_legs_and_pins_planted_toes():
         np.testing.assert_allclose(L(F, knee, ankle), L(P, knee, ankle), atol=1e-5)
         np.testing.assert_allclose(L(F, ankle, toe), L(P, ankle, toe), atol=1e-5)
     with pytest.raises(ValueError, match="joints"): clean_feet(P[:, :22], sk)
+
+
+def test_clean_feet_leaves_no_low_toe_sliding_and_no_jump():
+    "A walk whose toes creep while planted and scuff the floor while swinging: after clean_feet no toe within 5 cm of the floor slides (where the leg reaches), and no toe moves much faster than before."
+    from dms.metrics import foot_skating_ratio
+    sk = get_skeleton("smplx52")
+    P = procedural_clip("walk", seed=3, seconds=4).positions.copy()
+    t = np.arange(len(P))[:, None]
+    P[..., 0] += 0.015 * np.sin(t / 2.5)                                  # planted toes creep sideways
+    P[..., 1] -= 0.6 * np.clip(P[..., 1] - 0.02, 0, 0.06)                  # swings lowered: toes drag near the floor
+    toes = [leg[3] for leg in leg_joints(sk)]
+    F = clean_feet(P, sk, 30)
+    L = lambda X, a, b: np.linalg.norm(X[:, a] - X[:, b], axis=-1)
+    full = np.stack([L(F, h, a) > L(P, h, k) + L(P, k, a) - 1e-4 for h, k, a, _ in leg_joints(sk)], 1)
+    low = np.maximum(F[1:, toes, 1], F[:-1, toes, 1]) < 0.05                # (t-1, 2) as the skating ratio counts
+    step = np.linalg.norm(np.diff(F[:, toes][..., [0, 2]], axis=0), axis=-1) * 30
+    reach = ~(full[1:] | full[:-1])
+    assert foot_skating_ratio(P, 30) > 0.1 and (low & reach).sum() > 20
+    assert step[low & reach].max() < 1e-4                                   # low and in reach: still
+    speed = lambda X: np.linalg.norm(np.diff(X[:, toes], axis=0), axis=-1).max() * 30
+    assert speed(F) < 1.5 * speed(P)                                        # pins fade in the air, no jumps
+    with pytest.raises(ValueError, match="ramp_speed"): clean_feet(P, sk, 30, ramp_speed=0)

@@ -40,7 +40,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the evaluate table (the field uses 20)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="seeds of the control suite")
     ap.add_argument("--steps", type=int, default=24, help="decoding steps")
-    ap.add_argument("--clean-feet", action="store_true", help="evaluate motion post-processed by clean feet")
+    ap.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
+                    help="evaluate motion as generate writes it, feet cleaned (default); --no-clean-feet: the raw decoded motion")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
     ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
                     choices=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
@@ -88,7 +89,7 @@ def main(argv=None) -> int:
     if "evaluate" in a.sections:
         table = evaluate_pipeline(ck, data=a.data, repeats=a.repeats, steps=a.steps, evaluator_dir=a.evaluator, progress=False,
                                   clean_feet=a.clean_feet)
-        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{', clean feet' if a.clean_feet else ''})\n\n{table}\n")
+        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{', clean feet' if a.clean_feet else ', raw feet (no clean feet)'})\n\n{table}\n")
         print(out[-1], flush=True)
     out.append(f"Report made in {time.time() - t0:.0f} s.\n")
     if a.out: Path(a.out).write_text("\n".join(out))
