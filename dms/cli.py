@@ -183,7 +183,7 @@ def cmd_evaluate(args):
     table = evaluate_pipeline(args.checkpoint, data=args.data, repeats=args.repeats, max_texts=args.max_texts, steps=args.steps,
                               seed=args.seed, device=args.device, out=args.out, progress=not args.quiet,
                               body_model=args.body_model, skip_bad=args.skip_bad, clean_feet=args.clean_feet,
-                              evaluator_dir=args.evaluator)
+                              use_critic=not args.no_critic, evaluator_dir=args.evaluator)
     print(table)
 
 # %% ../nbs/10a_cli.ipynb #8889e7f9
@@ -304,6 +304,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", metavar="PATH", default=None, help="also write the table: .json or .md")
     e.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
                    help="score the motion as generate writes it, feet cleaned (default); --no-clean-feet scores the raw decoded motion")
+    e.add_argument("--no-critic", action="store_true",
+                   help="re-mask by confidence instead of the token critic (steps network passes per window instead of 2 steps - 1)")
     e.add_argument("--evaluator", metavar="DIR", default=None, help="evaluator folder (default CHECKPOINT/evaluator), or t2m:DIR for "
                    "Guo et al.'s HumanML3D evaluator from your own checkpoints/t2m and glove files (with --data humanml3d:DIR)")
     _data_options(e); _common(e); e.set_defaults(func=cmd_evaluate)

@@ -144,6 +144,11 @@ def test_evaluate_a_trained_folder(trained, tmp_path, capsys):
                "--quiet", "--out", out) == 0
     table = json.loads(out.read_text())
     assert table and "FID" in capsys.readouterr().out
+    assert table["notes"]["clean_feet"] is True and table["notes"]["use_critic"] is True   # scored as generate writes it
+    assert run("evaluate", "--checkpoint", trained, "--data", "bundled:4", "--repeats", 1, "--max-texts", 8, "--steps", 2,
+               "--quiet", "--no-critic", "--no-clean-feet", "--out", out) == 0
+    notes = json.loads(out.read_text())["notes"]
+    assert notes["clean_feet"] is False and notes["use_critic"] is False
 
 
 def test_pipeline_caches_give_the_same_motion(beat_wav, tmp_path):

@@ -42,6 +42,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=24, help="decoding steps")
     ap.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
                     help="evaluate motion as generate writes it, feet cleaned (default); --no-clean-feet: the raw decoded motion")
+    ap.add_argument("--no-critic", action="store_true", help="re-mask by confidence instead of the token critic")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
     ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
                     choices=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
@@ -77,19 +78,19 @@ def main(argv=None) -> int:
         out.append(skating_section(test, feats, tok, load_global(ck / "global")))
     print("\n".join(out), flush=True)
     if "controls" in a.sections:
-        ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps)
+        ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps, use_critic=not a.no_critic)
         out.append(f"## Control suite: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of {len(ct.rows)})\n\n"
                    + ct.to_markdown() + "\n")
         print(out[-1], flush=True)
     if "blind" in a.sections:
-        ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps, prompts=BLIND_PROMPTS)
+        ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps, prompts=BLIND_PROMPTS, use_critic=not a.no_critic)
         out.append(f"## Control suite, blind wording: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
                    f"{len(ct.rows)})\n\n" + ct.to_markdown() + "\n")
         print(out[-1], flush=True)
     if "evaluate" in a.sections:
         table = evaluate_pipeline(ck, data=a.data, repeats=a.repeats, steps=a.steps, evaluator_dir=a.evaluator, progress=False,
-                                  clean_feet=a.clean_feet)
-        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{', clean feet' if a.clean_feet else ', raw feet (no clean feet)'})\n\n{table}\n")
+                                  clean_feet=a.clean_feet, use_critic=not a.no_critic)
+        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{', no critic' if a.no_critic else ''}{', clean feet' if a.clean_feet else ', raw feet (no clean feet)'})\n\n{table}\n")
         print(out[-1], flush=True)
     out.append(f"Report made in {time.time() - t0:.0f} s.\n")
     if a.out: Path(a.out).write_text("\n".join(out))
