@@ -15,12 +15,14 @@ from pathlib import Path
 
 def skating_section(test, feats, tok, gm) -> str:
     """Where foot skating comes from, on the real test clips: the data, the tokenizer's reconstruction put on the data's
-    own root path (all four root features), and the reconstruction with the global predictor's root (as in generation)."""
+    own root path (all four root features), and the reconstruction with the global predictor's root (as in generation),
+    also after clean feet (what DMS returns)."""
     import numpy as np, torch
     from dms.core import module_device
     from dms.representation import features_to_positions
     from dms.metrics import foot_skating_ratio
-    rows = {"data": [], "tokenizer, true root": [], "tokenizer + global predictor": []}
+    from dms.clean_feet import clean_feet
+    rows = {"data": [], "tokenizer, true root": [], "tokenizer + global predictor": [], "tokenizer + global predictor, clean feet": []}
     root = tok.layout.root
     for c, f in zip(test, feats):
         with torch.no_grad():
@@ -28,7 +30,9 @@ def skating_section(test, feats, tok, gm) -> str:
         true_root = rec.copy(); true_root[:, root] = f[:, root]
         rows["data"].append(foot_skating_ratio(c.positions, c.fps))
         rows["tokenizer, true root"].append(foot_skating_ratio(features_to_positions(true_root), c.fps))
-        rows["tokenizer + global predictor"].append(foot_skating_ratio(features_to_positions(gm.fill_root(rec)), c.fps))
+        gen = features_to_positions(gm.fill_root(rec))
+        rows["tokenizer + global predictor"].append(foot_skating_ratio(gen, c.fps))
+        rows["tokenizer + global predictor, clean feet"].append(foot_skating_ratio(clean_feet(gen, fps=c.fps), c.fps))
     return ("## Foot skating of the test clips (fraction of frame steps with a toe under 5 cm sliding over 0.5 m/s)\n\n"
             "| motion | skating |\n|---|---|\n" + "".join(f"| {k} | {np.mean(v):.3f} |\n" for k, v in rows.items()))
 
