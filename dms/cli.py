@@ -10,9 +10,9 @@ from pathlib import Path
 log = logging.getLogger("dms.cli")   # not dms.core.get_logger: importing dms.core loads torch, and `dms --help` stays fast
 
 # %% auto #0
-__all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'write_motion_files',
-           'cmd_generate', 'cmd_render', 'cmd_demo', 'cmd_info', 'cmd_train', 'cmd_prepare', 'cmd_evaluate',
-           'cmd_stream', 'build_parser', 'main']
+__all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'cmd_generate',
+           'cmd_render', 'cmd_demo', 'cmd_info', 'cmd_train', 'cmd_prepare', 'cmd_evaluate', 'cmd_stream',
+           'build_parser', 'main']
 
 # %% ../nbs/10a_cli.ipynb #9f9a88f7
 FORMATS = {".npy": "positions (frames, 52, 3) float32, meters, y up", ".bvh": "BVH animation with finger bones (Blender imports it)",
@@ -85,32 +85,6 @@ def read_timeline(path) -> list[dict]:
                         parts=tuple(s.get("parts", PARTS))))
     return out
 
-# %% ../nbs/10a_cli.ipynb #3e51ad43
-def write_motion_files(motion, paths, rig: str | None = None) -> list[Path]:
-    """Write `motion` to each of `paths` (as `write_motion`). A video among them is rendered in a forked child process
-    while this one writes the rest: the renderer and x264 leave part of the second core idle. Where `fork` is not
-    available, or the child fails, the video is written here (so its error is raised as usual)."""
-    import multiprocessing as mp
-    paths = [_check_out(p) for p in paths]
-    video = [p for p in paths if p.suffix.lower() in (".mp4", ".gif")]
-    child = None
-    if video and "fork" in mp.get_all_start_methods():
-        child = mp.get_context("fork").Process(target=_video_child, args=(motion, video, rig), daemon=True)
-        child.start()
-    for p in paths:
-        if child is None or p not in video: write_motion(motion, p, rig=rig)
-    if child is not None:
-        child.join()
-        if child.exitcode != 0: _write_videos(motion, video, rig)      # again here, to raise its error
-    return paths
-
-def _write_videos(motion, paths, rig):
-    for p in paths: write_motion(motion, p, rig=rig)
-
-def _video_child(motion, paths, rig):
-    try: _write_videos(motion, paths, rig)
-    except BaseException: os._exit(1)                                   # quietly: the parent writes it again and raises
-
 # %% ../nbs/10a_cli.ipynb #150218cb
 def _pipeline(args):
     from dms.pipeline import DMS
@@ -167,7 +141,7 @@ def cmd_demo(args):
     pipe = _pipeline(args)
     motion = pipe(text=args.text, audio=str(wav), seconds=args.seconds, seed=args.seed,
                   steps=args.steps, progress=not args.quiet)
-    write_motion_files(motion, [out/f"demo{suffix}" for suffix in (".mp4", ".npy", ".bvh", ".html")])
+    for suffix in (".npy", ".bvh", ".mp4", ".html"): write_motion(motion, out/f"demo{suffix}")
     print(f"demo: {args.text!r} + a {args.bpm:g} BPM beat -> {out}/demo.{{npy,bvh,mp4,html}} "
           f"({motion.positions.shape[0]} frames, {time.time() - t0:.1f} s)")
 
