@@ -4,7 +4,7 @@
 
 # %% ../nbs/04a_audio.ipynb #61477b5d
 from __future__ import annotations
-import hashlib, io, json, os
+import functools, hashlib, io, json, os
 from dataclasses import dataclass, asdict
 from pathlib import Path
 import numpy as np
@@ -213,13 +213,18 @@ def audio_cache_dir(cache=None) -> Path | None:
     "The audio-feature cache folder: `cache`, else `$DMS_CACHE/audio`, else `~/.cache/dms/audio`; None for `cache=False`."
     return cache_dir("audio", cache)
 
-def feature_code_version(features) -> str:
-    "What the numbers of `features` depend on besides its settings: the sources of its module and of dms.spectral (the signal processing behind them) and the versions of librosa, numpy and soxr (read without importing them)."
+@functools.cache
+def _library_versions() -> tuple:
+    "Installed versions of librosa, numpy and soxr (None if missing), read from package metadata once per process."
     from importlib.metadata import version, PackageNotFoundError
     def v(pkg):
         try: return version(pkg)
         except PackageNotFoundError: return None
-    return json.dumps([source_hash(type(features).__module__), source_hash("dms.spectral"), v("librosa"), v("numpy"), v("soxr")])
+    return tuple(v(p) for p in ("librosa", "numpy", "soxr"))
+
+def feature_code_version(features) -> str:
+    "What the numbers of `features` depend on besides its settings: the sources of its module and of dms.spectral (the signal processing behind them) and the versions of librosa, numpy and soxr (read without importing them)."
+    return json.dumps([source_hash(type(features).__module__), source_hash("dms.spectral"), *_library_versions()])
 
 def audio_cache_key(features: AudioFeatures, wave: np.ndarray, sample_rate: int, num_frames: int, **extra) -> str | None:
     "Content key of `features` of `wave` at `sample_rate` over `num_frames` frames (+ `extra` settings); None without `settings`."

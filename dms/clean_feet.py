@@ -24,6 +24,11 @@ def leg_joints(skeleton="smplx52") -> tuple[tuple[int, int, int, int], ...]:
     return tuple(out)
 
 # %% ../nbs/02d_clean_feet.ipynb #6b80beb6
+def _runs(mask) -> list[tuple[int, int]]:
+    "(start, end) of every run of True in the 1-d `mask`, end exclusive."
+    d = np.diff(np.concatenate([[0], np.asarray(mask, int), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
 def foot_contacts(positions, skeleton="smplx52", fps: float = 30.0, height: float = 0.05, speed: float = 1.0,
                   min_frames: int = 3, floor: float = 0.0) -> np.ndarray:
     "(t, 2) bool: each leg's toe is within `height` of `floor` and slower than `speed` m/s, in runs of `min_frames`+."
@@ -32,8 +37,7 @@ def foot_contacts(positions, skeleton="smplx52", fps: float = 30.0, height: floa
     v = np.linalg.norm(np.gradient(toes[..., [0, 2]], axis=0), axis=-1) * fps     # (t, 2) horizontal m/s
     c = (toes[..., 1] < floor + height) & (v < speed)
     for k in range(c.shape[1]):                                                  # drop runs shorter than min_frames
-        d = np.diff(np.concatenate([[0], c[:, k].astype(int), [0]]))
-        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+        for a, b in _runs(c[:, k]):
             if b - a < min_frames: c[a:b, k] = False
     return c
 
@@ -53,11 +57,6 @@ def two_bone_ik(hip, knee, ankle, target) -> tuple[np.ndarray, np.ndarray]:
     return Kn, H + d[:, None] * u
 
 # %% ../nbs/02d_clean_feet.ipynb #ba050f1c
-def _runs(mask) -> list[tuple[int, int]]:
-    "(start, end) of every run of True in the 1-d `mask`, end exclusive."
-    d = np.diff(np.concatenate([[0], np.asarray(mask, int), [0]]))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
-
 def _ramp(o, lo: int, hi: int, away_from: int, blend: int, step: float) -> np.ndarray:
     "(hi - lo, 2) the offset `o` fading linearly to 0 over frames lo..hi-1 going away from frame `away_from`."
     n = min(max(blend, math.ceil(float(np.linalg.norm(o)) / step)), hi - lo)   # frames to fade over, at most the gap

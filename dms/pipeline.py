@@ -254,6 +254,12 @@ def timeline_spans(timeline) -> list:
     return out
 
 # %% ../nbs/10_pipeline.ipynb #6bdb8376
+def _clean_motion_feet(motion: Motion) -> Motion:
+    "`motion` with its feet cleaned in place (`dms.clean_feet`), marked in its conditions."
+    from dms.clean_feet import clean_feet
+    motion.positions = clean_feet(motion.positions, motion.skeleton, motion.fps); motion.conditions["clean_feet"] = True
+    return motion
+
 @patch
 def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, timeline=None, part_text=None, negative_text=None,
           steps: int | None = None, guidance: float | None = None, temperature: float | None = None, seed: int = 0,
@@ -288,11 +294,7 @@ def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, time
                       timeline=[asdict(s) for s in spans] if spans else None, seconds=seconds, steps=sc.steps, guidance=sc.guidance,
                       temperature=sc.temperature, seed=seed, use_critic=sc.use_critic, tokens=tokens[0].cpu().numpy().tolist())
     motion = self.to_motion(self.decode_features(tokens), num_frames, conditions)
-    if clean_feet:
-        from dms.clean_feet import clean_feet as _clean
-        motion.positions = _clean(motion.positions, motion.skeleton, motion.fps)
-        motion.conditions["clean_feet"] = True
-    return motion
+    return _clean_motion_feet(motion) if clean_feet else motion
 
 # %% ../nbs/10_pipeline.ipynb #f921b45e
 def align_xz(moving: np.ndarray, fixed: np.ndarray, frames: int = 8, joints=None) -> np.ndarray:
@@ -350,9 +352,7 @@ def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_tex
     spliced = merge_parts(old_p, self.codes, self.skeleton)
     out = self.to_motion(spliced, T, dict(motion.conditions, edit=dict(frames=(a, b), parts=parts, text=text, seed=seed)))
     out.positions = align_xz(out.positions, motion.positions, frames=max(a, 8))          # back into the original's frame
-    if clean_feet and "body" in parts:                                                 # a hands-only edit keeps the legs
-        from dms.clean_feet import clean_feet as _clean
-        out.positions = _clean(out.positions, out.skeleton, out.fps); out.conditions["clean_feet"] = True
+    if clean_feet and "body" in parts: _clean_motion_feet(out)                        # a hands-only edit keeps the legs
     out.positions[:a] = motion.positions[:a]                                           # the untouched prefix, exactly
     return out
 
