@@ -10,9 +10,9 @@ from pathlib import Path
 log = logging.getLogger("dms.cli")   # not dms.core.get_logger: importing dms.core loads torch, and `dms --help` stays fast
 
 # %% auto #0
-__all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'cmd_generate',
-           'cmd_render', 'cmd_demo', 'cmd_info', 'cmd_train', 'cmd_prepare', 'cmd_evaluate', 'cmd_stream',
-           'build_parser', 'main']
+__all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'VideoProcess',
+           'cmd_generate', 'cmd_render', 'cmd_demo', 'cmd_info', 'cmd_train', 'cmd_prepare', 'cmd_evaluate',
+           'cmd_stream', 'build_parser', 'main']
 
 # %% ../nbs/10a_cli.ipynb #9f9a88f7
 FORMATS = {".npy": "positions (frames, 52, 3) float32, meters, y up", ".bvh": "BVH animation with finger bones (Blender imports it)",
@@ -85,6 +85,49 @@ def read_timeline(path) -> list[dict]:
                         parts=tuple(s.get("parts", PARTS))))
     return out
 
+# %% ../nbs/10a_cli.ipynb #c92348d9
+def _render_child(conn, paths: list, parent_end):
+    "The render process: load VTK, wait for `(positions, fps)`, write each of `paths` (.mp4/.gif/.html), answer True or the error."
+    parent_end.close()                              # the fork copied it; closed, the parent's close() reaches us as EOF
+    try:
+        from dms.viewer import preload, render_video
+        from dms.webscene import export_html
+        preload()
+        msg = conn.recv()
+    except (EOFError, OSError, KeyboardInterrupt): return       # the parent gave up before sending a motion
+    try:
+        for p in paths: (export_html if p.endswith(".html") else render_video)(msg[0], p, fps=msg[1])
+        conn.send(True)
+    except BaseException as e: conn.send(f"{type(e).__name__}: {e}")
+
+class VideoProcess:
+    """Videos and 3D pages (`render_video`, `export_html`) written by a process forked before torch is imported, so it
+    loads VTK while this one samples. Only where that is safe: Linux, torch not yet imported (`VideoProcess.available()`)."""
+    def __init__(self, *paths):
+        import multiprocessing as mp
+        ctx = mp.get_context("fork")
+        self.paths = [Path(p) for p in paths]
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_render_child, args=(child, [str(p) for p in self.paths], self.conn), daemon=True)
+        self.proc.start(); child.close()
+    @staticmethod
+    def available() -> bool:
+        return sys.platform.startswith("linux") and "torch" not in sys.modules
+    def render(self, motion):
+        "Hand `motion` (positions and fps) to the render process."
+        import numpy as np
+        self.conn.send((np.asarray(motion.positions, np.float32), float(motion.fps)))
+    def wait(self, timeout: float = 600.0):
+        "Block until every file is written; raise RuntimeError with the render process's error if it failed."
+        try: ok = self.conn.recv() if self.conn.poll(timeout) else "no answer within the timeout"
+        except EOFError: ok = f"the render process ended (exit code {self.proc.exitcode})"
+        self.close()
+        if ok is not True: raise RuntimeError(f"rendering {', '.join(map(str, self.paths))} failed: {ok}")
+    def close(self):
+        "Stop the render process (it exits at once if it was still waiting for a motion)."
+        self.conn.close(); self.proc.join(5)
+        if self.proc.is_alive(): self.proc.terminate()
+
 # %% ../nbs/10a_cli.ipynb #150218cb
 def _pipeline(args):
     from dms.pipeline import DMS
@@ -103,7 +146,12 @@ def cmd_generate(args):
     if not (args.text or args.audio or timeline or part_text):
         log.info("no --text, --audio, --timeline or --part-text given: generating unconditioned "
                  "motion")
+    if args.rerank != 1 and not args.text: raise ValueError(f"--rerank {args.rerank} ranks candidates by --text; give --text")
     pipe = _pipeline(args)
+    if args.rerank != 1:
+        from dms.evaluator import rerank_with
+        from dms.pipeline import pipeline_folder
+        pipe = rerank_with(pipe, args.rerank, args.retriever or pipeline_folder(args.checkpoint) / "retriever", args.device)
     motion = pipe(text=args.text, audio=_audio_arg(args), seconds=args.seconds, timeline=timeline, part_text=part_text or None,
                   negative_text=args.negative_text, steps=args.steps, guidance=args.guidance, temperature=args.temperature,
                   seed=args.seed, use_critic=not args.no_critic, progress=not args.quiet, clean_feet=args.clean_feet)
@@ -131,17 +179,28 @@ def cmd_render(args):
 
 def cmd_demo(args):
     "The main job: one text + audio prompt on the bundled default, written as .npy, .bvh, .mp4 and .html."
-    from dms.audio import synth_beat_track
-    import soundfile as sf
     out = Path(args.out); out.mkdir(parents=True, exist_ok=True)
-    t0 = time.time()
-    wav = out/"demo_beat.wav"
-    sr = 22050
-    sf.write(wav, synth_beat_track(bpm=args.bpm, seconds=args.seconds, sample_rate=sr, seed=args.seed), sr)
-    pipe = _pipeline(args)
-    motion = pipe(text=args.text, audio=str(wav), seconds=args.seconds, seed=args.seed,
-                  steps=args.steps, progress=not args.quiet)
-    for suffix in (".npy", ".bvh", ".mp4", ".html"): write_motion(motion, out/f"demo{suffix}")
+    video = VideoProcess(out/"demo.mp4", out/"demo.html") if VideoProcess.available() else None   # loads VTK while torch loads here
+    try:
+        from dms.audio import synth_beat_track
+        import soundfile as sf
+        t0 = time.time()
+        wav = out/"demo_beat.wav"
+        sr = 22050
+        sf.write(wav, synth_beat_track(bpm=args.bpm, seconds=args.seconds, sample_rate=sr, seed=args.seed), sr)
+        pipe = _pipeline(args)
+        motion = pipe(text=args.text, audio=str(wav), seconds=args.seconds, seed=args.seed,
+                      steps=args.steps, progress=not args.quiet)
+    except BaseException:
+        if video: video.close()
+        raise
+    if video: log.info("rendering demo.mp4 and demo.html in a forked process"); video.render(motion)
+    for suffix in (".npy", ".bvh") if video else (".npy", ".bvh", ".mp4", ".html"): write_motion(motion, out/f"demo{suffix}")
+    if video:
+        try: video.wait()
+        except RuntimeError as e:                     # render them here instead
+            log.warning("%s; rendering in this process", e)
+            for suffix in (".mp4", ".html"): write_motion(motion, out/f"demo{suffix}")
     print(f"demo: {args.text!r} + a {args.bpm:g} BPM beat -> {out}/demo.{{npy,bvh,mp4,html}} "
           f"({motion.positions.shape[0]} frames, {time.time() - t0:.1f} s)")
 
@@ -183,7 +242,8 @@ def cmd_evaluate(args):
     table = evaluate_pipeline(args.checkpoint, data=args.data, repeats=args.repeats, max_texts=args.max_texts, steps=args.steps,
                               seed=args.seed, device=args.device, out=args.out, progress=not args.quiet,
                               body_model=args.body_model, skip_bad=args.skip_bad, clean_feet=args.clean_feet,
-                              use_critic=not args.no_critic, evaluator_dir=args.evaluator)
+                              use_critic=not args.no_critic, evaluator_dir=args.evaluator, rerank=args.rerank,
+                              retriever_dir=args.retriever)
     print(table)
 
 # %% ../nbs/10a_cli.ipynb #8889e7f9
@@ -281,6 +341,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="steer away from this description (replaces the unconditioned branch of guidance)")
     g.add_argument("--no-critic", action="store_true",
                    help="re-mask by confidence instead of the token critic")
+    g.add_argument("--rerank", type=int, default=1, metavar="N",
+                   help="make N candidates and keep the one a text-motion retriever ranks closest to --text (N times the "
+                        "time; default 1: off). Held-out: better R-Precision and FID, fewer control checks; see the model card")
+    g.add_argument("--retriever", metavar="DIR", default=None, help="retriever folder for --rerank (default CHECKPOINT/retriever)")
     g.add_argument("--out", required=True, metavar="PATH", help="output file: " + " ".join(FORMATS))
     g.add_argument("--rig", choices=RIGS, default=None, help="joint names and rest pose of a .bvh/.glb: smplx (default), "
                    "mixamo (mixamorig:Hips, T-pose, cm) or unreal (pelvis, spine_01, A-pose, cm)")
@@ -306,6 +370,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="score the motion as generate writes it, feet cleaned (default); --no-clean-feet scores the raw decoded motion")
     e.add_argument("--no-critic", action="store_true",
                    help="re-mask by confidence instead of the token critic (steps network passes per window instead of 2 steps - 1)")
+    e.add_argument("--rerank", type=int, default=1, metavar="N",
+                   help="score the best of N candidates per caption, ranked by a retriever trained apart from the evaluator "
+                        "(dms.evaluator.Reranked; default 1: off)")
+    e.add_argument("--retriever", metavar="DIR", default=None, help="retriever folder for --rerank (default CHECKPOINT/retriever)")
     e.add_argument("--evaluator", metavar="DIR", default=None, help="evaluator folder (default CHECKPOINT/evaluator), or t2m:DIR for "
                    "Guo et al.'s HumanML3D evaluator from your own checkpoints/t2m and glove files (with --data humanml3d:DIR)")
     _data_options(e); _common(e); e.set_defaults(func=cmd_evaluate)

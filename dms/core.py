@@ -7,7 +7,12 @@ from __future__ import annotations
 import os, random, tempfile, contextlib, logging
 from pathlib import Path
 import numpy as np
-import torch
+import sys
+
+def _is_tensor(x) -> bool:
+    "Whether `x` is a torch.Tensor, without importing torch (none can exist before torch is imported)."
+    torch = sys.modules.get("torch")
+    return torch is not None and isinstance(x, torch.Tensor)
 
 # %% auto #0
 __all__ = ['seed_everything', 'pick_device', 'module_device', 'check_array', 'check_tensor', 'to_numpy', 'atomic_write',
@@ -16,6 +21,7 @@ __all__ = ['seed_everything', 'pick_device', 'module_device', 'check_array', 'ch
 # %% ../nbs/00_core.ipynb #3f355e69
 def seed_everything(seed: int) -> torch.Generator:
     "Seed `random`, NumPy and torch with `seed`; return a fresh `torch.Generator` seeded the same way."
+    import torch
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
         raise ValueError(f"seed must be an int, got {seed!r} ({type(seed).__name__})")
     random.seed(int(seed))
@@ -26,6 +32,7 @@ def seed_everything(seed: int) -> torch.Generator:
 # %% ../nbs/00_core.ipynb #95226b1f
 def pick_device(device: str | torch.device | None = None) -> torch.device:
     "`None`/'cpu' -> CPU; 'auto' -> CUDA if available, else MPS, else CPU; anything else is passed to `torch.device`."
+    import torch
     if device is None: return torch.device("cpu")
     if isinstance(device, torch.device): return device
     if device == "auto":
@@ -39,6 +46,7 @@ def pick_device(device: str | torch.device | None = None) -> torch.device:
 
 def module_device(module: torch.nn.Module) -> torch.device:
     "The device of `module`'s first parameter or buffer (CPU for a module with neither)."
+    import torch
     for t in module.parameters(): return t.device
     for t in module.buffers(): return t.device
     return torch.device("cpu")
@@ -53,7 +61,7 @@ def _check_shape(shape, expected, name):
 def check_array(x, name: str = "array", ndim: int | None = None, shape: tuple | None = None, dtype=None,
                 finite: bool = True, min_len: int | None = None) -> np.ndarray:
     "Return `x` as a NumPy array after checking its rank, shape, finiteness and length (axis 0); raise `ValueError`."
-    if isinstance(x, torch.Tensor): x = x.detach().cpu().numpy()
+    if _is_tensor(x): x = x.detach().cpu().numpy()
     try: a = np.asarray(x) if dtype is None else np.asarray(x, dtype=dtype)
     except (ValueError, TypeError) as e: raise ValueError(f"{name} must be array-like, got {type(x).__name__}: {e}") from e
     if a.dtype == object: raise ValueError(f"{name} must be a numeric array, got an object array "
@@ -71,6 +79,7 @@ def check_array(x, name: str = "array", ndim: int | None = None, shape: tuple | 
 def check_tensor(x, name: str = "tensor", ndim: int | None = None, shape: tuple | None = None, dtype=None,
                  finite: bool = True) -> torch.Tensor:
     "Like `check_array` for a `torch.Tensor` (kept on its device)."
+    import torch
     if not isinstance(x, torch.Tensor): raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
     if ndim is not None and x.ndim != ndim: raise ValueError(f"{name} must have {ndim} dimensions, got shape {tuple(x.shape)}")
     _check_shape(x.shape, shape, name)
@@ -81,7 +90,7 @@ def check_tensor(x, name: str = "tensor", ndim: int | None = None, shape: tuple 
 
 def to_numpy(x) -> np.ndarray:
     "A NumPy view/copy of a tensor, array or list."
-    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+    return x.detach().cpu().numpy() if _is_tensor(x) else np.asarray(x)
 
 # %% ../nbs/00_core.ipynb #da133066
 def _umask() -> int:

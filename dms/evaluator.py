@@ -26,7 +26,7 @@ WHOLE_DIM = FeatureLayout("smplx52", "gpvc").dim
 __all__ = ['log', 'BODY_DIM', 'WHOLE_DIM', 'EvaluatorConfig', 'evaluator_config', 'sinusoid', 'SeqEncoder', 'MotionDecoder',
            'info_nce', 'kl_gauss', 'Evaluator', 'body_features', 'pad_motions', 'evaluator_loss', 'clip_items',
            'data_version', 'batch_iterator', 'fit_normalizer', 'train_evaluator', 'save_evaluator', 'load_evaluator',
-           'default_evaluator', 'default_retriever', 'text_motion_scores', 'Reranked', 'retriever_clips',
+           'default_evaluator', 'default_retriever', 'text_motion_scores', 'Reranked', 'rerank_with', 'retriever_clips',
            'train_retriever']
 
 # %% ../nbs/08a_evaluator.ipynb #91670507
@@ -360,6 +360,17 @@ class Reranked:
         conds = getattr(best, "conditions", None)
         if isinstance(conds, dict): conds.update(rerank=self.n, rerank_scores=[float(s) for s in scores])
         return best
+
+# %% ../nbs/08a_evaluator.ipynb #a7ec9d8b
+def rerank_with(pipe, n: int, retriever_dir, device=None):
+    "`pipe` itself for `n == 1`, else `Reranked(pipe, the retriever saved in retriever_dir, n)`."
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"rerank must be an int >= 1 (candidates per prompt), got {n!r}")
+    if n == 1: return pipe
+    folder = Path(retriever_dir)
+    if not (folder / "config.json").exists():
+        raise FileNotFoundError(f"rerank={n} needs a retriever; none at {folder} (dms.evaluator.train_retriever makes one)")
+    return Reranked(pipe, load_evaluator(folder, text_encoder=getattr(pipe, "text_encoder", None), device=device), n=n)
 
 # %% ../nbs/08a_evaluator.ipynb #5f2f1d9e
 def retriever_clips(train_clips, keep: float = 0.8, salt: str = "retriever") -> list:

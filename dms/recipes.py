@@ -456,12 +456,14 @@ def prepare_shards(data: str, out, seed: int = 0, overwrite: bool = False, progr
 def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20, max_texts: int | None = None, steps: int = 24,
                       seed: int = 0, device=None, out=None, progress: bool = True,
                       evaluator_dir=None, body_model=None, skip_bad: bool = False, clean_feet: bool = True,
-                      use_critic: bool = True) -> str:
+                      use_critic: bool = True, rerank: int = 1, retriever_dir=None) -> str:
     "Generate for every test caption `repeats` times; the harness's table as Markdown (also written to `out`)."
-    from dms.evaluator import load_evaluator
+    from dms.evaluator import load_evaluator, rerank_with
     from dms.harness import evaluate_pipe
     from dms.pipeline import DMS, pipeline_folder
-    pipe = DMS.from_pretrained(checkpoint, device=device)
+    base = DMS.from_pretrained(checkpoint, device=device)
+    # best of `rerank` candidates by a retriever trained apart from the evaluator (evaluate_pipe checks that)
+    pipe = rerank_with(base, rerank, retriever_dir or pipeline_folder(checkpoint) / "retriever", device)
     t2m = str(evaluator_dir or "").startswith("t2m:")               # Guo et al.'s HumanML3D evaluator (dms.t2m_eval)
     if t2m:
         from dms.t2m_eval import load_t2m_evaluator
@@ -469,7 +471,7 @@ def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20,
     else:
         folder = Path(evaluator_dir) if evaluator_dir else pipeline_folder(checkpoint) / "evaluator"
         if not folder.is_dir(): raise FileNotFoundError(f"no evaluator at {folder}: train one with 'dms train evaluator --out {folder}'")
-        evaluator = load_evaluator(folder, text_encoder=pipe.text_encoder, device=device)
+        evaluator = load_evaluator(folder, text_encoder=base.text_encoder, device=device)
     test = load_dataset(data, "test", 0, body_model=body_model, skip_bad=skip_bad)
     if t2m:   # T2M-GPT's evaluation set keeps the motions of 40 to 199 frames (dataset/dataset_TM_eval.py)
         keep = [c for c in test if 40 <= c.num_frames < 200]
@@ -514,7 +516,7 @@ def describe_pretrained(path=None) -> str:
         m = json.loads((folder / "pipeline.json").read_text())
         lines.append(f"  text encoder: {m.get('text_encoder')}, audio: "
                      f"{m.get('audio', {}).get('name')}, recipe: {m.get('recipe', '?')}")
-    for p in TRAINABLE:
+    for p in (*TRAINABLE, "retriever"):                  # the retriever is optional: only `--rerank` uses it
         if (folder / p / "config.json").exists():
             files = sorted(f for f in (folder / p).iterdir() if f.is_file())
             lines.append(f"  {p}: {sum(f.stat().st_size for f in files) / 1e6:.2f} MB "
@@ -544,11 +546,13 @@ def model_card(folder=None) -> str:
               "drawn from its training split; numbers on the held-out split are in the evaluation section at the end.", ""]
     if meta.get("commands"): lines += ["How it was made (from the repository root):", "", "```bash",
                                        *meta["commands"], "```", ""]
-    for part in TRAINABLE:
+    for part in (*TRAINABLE, "retriever"):
         if not (folder / part).is_dir(): continue
         m = _metrics(folder, part)
         size = sum(f.stat().st_size for f in (folder / part).iterdir() if f.is_file()) / 1e6
         lines.append(f"## {part} ({size:.2f} MB)")
+        if part == "retriever": lines += ["", "Used only by `--rerank N` (`dms.evaluator.Reranked`); trained apart from the evaluator "
+                                          f"(another seed, {m.get('keep', 0.8):.0%} of the training families)."]
         stamp = meta.get("parts", {}).get(part)
         if stamp: lines += ["",
                             f"preset `{stamp.get('preset')}`, data `{stamp.get('data')}`" + (f", model {stamp['model']}" if stamp.get('model') else "") + f", train {stamp.get('train')}"]

@@ -16,7 +16,7 @@ from .skeleton import PARTS
 from .generator import MotionGenerator, Context, gumbel_sample, unpack_text
 
 # %% auto #0
-__all__ = ['cfg_logits', 'filter_logits', 'SampleConfig', 'sample_config', 'compiled_trunk', 'bf16_copy', 'sample',
+__all__ = ['cfg_logits', 'filter_logits', 'SampleConfig', 'sample_config', 'compiled_trunk', 'native_bf16', 'bf16_copy', 'sample',
            'window_starts', 'slice_audio', 'sample_window', 'iter_long', 'sample_long', 'Span', 'TimelineText',
            'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
 
@@ -134,8 +134,21 @@ def compiled_trunk():
         _TRUNK.append(torch.compile(infer_trunk))
     return _TRUNK[0]
 
+def native_bf16(capability: str | None = None, machine: str | None = None) -> bool:
+    "Whether this CPU multiplies bfloat16 natively (x86 with AVX-512 or AMX; other architectures are assumed to)."
+    import platform
+    machine = (machine or platform.machine()).lower()
+    if machine not in ("x86_64", "amd64", "i386", "i686"): return True
+    cap = capability or torch.backends.cpu.get_cpu_capability()   # 'AVX2', 'AVX512', ...: what ATen's kernels use
+    return cap.upper().startswith(("AVX512", "AMX"))
+
 def bf16_copy(model: MotionGenerator) -> MotionGenerator:
     "A bfloat16 copy of `model` for inference, made once and made again after the model's weights change."
+    if module_device(model).type == "cpu" and not native_bf16() and not _BF16:
+        get_logger("sampling").warning(
+            "bf16=True on a CPU without AVX-512 (torch's CPU capability is %s): bfloat16 products are emulated here "
+            "and can be tens of times slower than float32; leave bf16 off on this machine",
+            torch.backends.cpu.get_cpu_capability())
     try: key = tuple((t.data_ptr(), t._version) for t in (*model.parameters(), *model.buffers()))
     except RuntimeError: key = tuple(t.data_ptr() for t in model.parameters())   # inference tensors have no version
     hit = _BF16.get(model)

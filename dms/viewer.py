@@ -15,8 +15,8 @@ from .core import check_array, to_numpy, atomic_write
 # %% auto #0
 __all__ = ['PART_NAMES', 'FIGURES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets',
            'offscreen_pyvista', 'blend_color', 'add_shaded', 'TubeFigure', 'CameraView', 'Canvas', 'Scene',
-           'render_png', 'render_frames', 'MannequinFigure', 'SticksInMannequin', 'render_video', 'embed_video',
-           'playback_controls', 'show']
+           'render_png', 'render_frames', 'MannequinFigure', 'SticksInMannequin', 'render_video', 'preload',
+           'embed_video', 'playback_controls', 'show']
 
 # %% ../nbs/09_viewer.ipynb #e2b10bbc
 from .skeleton import PARTS
@@ -506,6 +506,14 @@ def render_video(motions, path, fps: float | None = None, size=(480, 480), skele
         finally:
             if tmp.exists(): tmp.unlink()
     return path
+
+# %% ../nbs/09_viewer.ipynb #1f2ae14f
+def preload():
+    "Import what `render_video` needs (the VTK classes, pyvista's core, imageio and its ffmpeg), so a later render starts at once."
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import vtkmodules.vtkRenderingCore, vtkmodules.vtkRenderingOpenGL2, vtkmodules.vtkFiltersCore   # noqa: F401
+    import vtkmodules.vtkFiltersSources, vtkmodules.util.numpy_support, pyvista, imageio.v2, imageio_ffmpeg   # noqa: F401
+    imageio_ffmpeg.get_ffmpeg_exe()
 
 # %% ../nbs/09_viewer.ipynb #001d93e2
 def embed_video(path, width: int | None = None):

@@ -68,6 +68,38 @@ def test_demo_writes_four_files(ckpt, tmp_path):
     frames = sum(1 for _ in iio.imiter(out / "demo.mp4"))
     assert frames == len(pos)
 
+def test_demo_in_a_fresh_process_renders_in_a_forked_one(ckpt, tmp_path):
+    "Run as users do (torch not yet imported), the demo hands .mp4 and .html to `VideoProcess`: the same files."
+    import imageio.v3 as iio
+    out = tmp_path / "demo"
+    import shutil
+    exe = shutil.which("dms") or str(Path(sys.executable).parent / "dms")      # the installed console script
+    r = subprocess.run([exe, "-v", "demo", "--out", str(out), "--seconds", "1", "--steps", "2",
+                        "--checkpoint", str(ckpt), "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "rendering" in r.stderr and "in a forked process" in r.stderr          # the -v log says which path ran
+    pos = np.load(out / "demo.npy")
+    assert sum(1 for _ in iio.imiter(out / "demo.mp4")) == len(pos) == 30
+    assert (out / "demo.html").read_text().count("<html") == 1
+
+def test_video_process_reports_the_childs_error(tmp_path):
+    "A failed render comes back as the render process's own error; close() before render() leaves no file."
+    code = f"""
+import numpy as np
+from types import SimpleNamespace as NS
+from dms.cli import VideoProcess
+assert VideoProcess.available()
+v = VideoProcess({str(tmp_path / 'a.mp4')!r}); v.render(NS(positions=np.zeros((4, 7, 3)), fps=30.0))
+try: v.wait(); print("no error")
+except RuntimeError as e: print(e)
+w = VideoProcess({str(tmp_path / 'b.mp4')!r}); w.close(); print(w.proc.exitcode)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    first, second = r.stdout.strip().splitlines()
+    assert first.startswith(f"rendering {tmp_path / 'a.mp4'} failed: ") and "no error" not in first, first
+    assert second == "0" and not (tmp_path / "a.mp4").exists() and not (tmp_path / "b.mp4").exists()
+
 @pytest.mark.parametrize("argv, message", [
     (["generate", "--text", "walks", "--out", "x.obj"], "unknown format '.obj'"),
     (["generate", "--audio", "no_such.wav", "--out", "x.npy"], "no such file"),
@@ -149,6 +181,25 @@ def test_evaluate_a_trained_folder(trained, tmp_path, capsys):
                "--quiet", "--no-critic", "--no-clean-feet", "--out", out) == 0
     notes = json.loads(out.read_text())["notes"]
     assert notes["clean_feet"] is False and notes["use_critic"] is False
+
+
+def test_evaluate_rerank_needs_a_retriever_trained_apart(trained, tmp_path, capsys):
+    "--rerank N scores the best of N candidates; the retriever must exist and must not share the evaluator's data."
+    args = ("evaluate", "--checkpoint", trained, "--data", "bundled:4", "--repeats", 1, "--max-texts", 8, "--steps", 2, "--quiet")
+    assert run(*args, "--rerank", 2) == 2 and "needs a retriever" in capsys.readouterr().err
+    assert run(*args, "--rerank", 0) == 2 and "rerank must be an int >= 1" in capsys.readouterr().err
+    assert run(*args, "--rerank", 2, "--retriever", trained / "evaluator") == 2
+    assert "trained on the evaluator's data" in capsys.readouterr().err
+    ret = tmp_path / "ret"        # another subset of the data: another fingerprint, so it may rank
+    assert run("train", "evaluator", "--config", "tiny", "--data", "bundled:3", "--steps", 5, "--set", "evaluator.max_frames=60",
+               "--set", "evaluator.min_frames=20", "--set", "batch_size=8", "--quiet", "--out", ret) == 0
+    out = tmp_path / "eval.json"
+    assert run(*args, "--rerank", 2, "--retriever", ret / "evaluator", "--out", out) == 0
+    assert json.loads(out.read_text())["notes"]["rerank"] == 2
+    gen = ("generate", "--checkpoint", trained, "--seconds", 1, "--steps", 2, "--quiet", "--out", tmp_path / "m.npy")
+    assert run(*gen, "--rerank", 2, "--retriever", ret / "evaluator") == 2 and "give --text" in capsys.readouterr().err
+    assert run(*gen, "--text", "a person walks", "--rerank", 2, "--retriever", ret / "evaluator") == 0
+    assert np.load(tmp_path / "m.npy").shape == (30, 52, 3)
 
 
 def test_pipeline_caches_give_the_same_motion(beat_wav, tmp_path):

@@ -47,10 +47,13 @@ def main(argv=None) -> int:
     ap.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
                     help="evaluate motion as generate writes it, feet cleaned (default); --no-clean-feet: the raw decoded motion")
     ap.add_argument("--no-critic", action="store_true", help="re-mask by confidence instead of the token critic")
+    ap.add_argument("--rerank", type=int, default=1, help="best of N candidates by the retriever (dms.evaluator.Reranked; default 1: off)")
+    ap.add_argument("--retriever", default=None, help="retriever folder for --rerank (default: CHECKPOINT/retriever)")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
     ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
-                    choices=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
-                    help="which sections to make (default all; 'blind' is the suite's second wording, dms.controls.BLIND_PROMPTS)")
+                    choices=["tokenizer", "global", "skating", "controls", "blind", "validation", "evaluate"],
+                    help="which sections to make (default all but validation; 'blind' is the suite's second wording, "
+                         "dms.controls.BLIND_PROMPTS, 'validation' the wording decoding settings are picked on, tools/guidance_sweep.py)")
     a = ap.parse_args(argv)
     import torch
     from dms.recipes import load_dataset, evaluate_pipeline
@@ -81,20 +84,31 @@ def main(argv=None) -> int:
     if "skating" in a.sections:
         out.append(skating_section(test, feats, tok, load_global(ck / "global")))
     print("\n".join(out), flush=True)
+    def pipe():
+        from dms.evaluator import rerank_with
+        return rerank_with(DMS.from_pretrained(ck), a.rerank, a.retriever or ck / "retriever")
     if "controls" in a.sections:
-        ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps, use_critic=not a.no_critic)
+        ct = run_controls(pipe(), seeds=tuple(a.seeds), steps=a.steps, use_critic=not a.no_critic)
         out.append(f"## Control suite: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of {len(ct.rows)})\n\n"
                    + ct.to_markdown() + "\n")
         print(out[-1], flush=True)
     if "blind" in a.sections:
-        ct = run_controls(DMS.from_pretrained(ck), seeds=tuple(a.seeds), steps=a.steps, prompts=BLIND_PROMPTS, use_critic=not a.no_critic)
+        ct = run_controls(pipe(), seeds=tuple(a.seeds), steps=a.steps, prompts=BLIND_PROMPTS, use_critic=not a.no_critic)
         out.append(f"## Control suite, blind wording: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
+                   f"{len(ct.rows)})\n\n" + ct.to_markdown() + "\n")
+        print(out[-1], flush=True)
+    if "validation" in a.sections:
+        from dms.controls import Prompt
+        from guidance_sweep import VAL                                  # tools/guidance_sweep.py, beside this file
+        val = tuple(Prompt(k, t) if bpm is None else Prompt(k, t, bpm=bpm) for k, t, bpm in VAL)
+        ct = run_controls(pipe(), seeds=tuple(a.seeds), steps=a.steps, prompts=val, use_critic=not a.no_critic)
+        out.append(f"## Control suite, validation wording: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
                    f"{len(ct.rows)})\n\n" + ct.to_markdown() + "\n")
         print(out[-1], flush=True)
     if "evaluate" in a.sections:
         table = evaluate_pipeline(ck, data=a.data, repeats=a.repeats, steps=a.steps, evaluator_dir=a.evaluator, progress=False,
-                                  clean_feet=a.clean_feet, use_critic=not a.no_critic)
-        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{', no critic' if a.no_critic else ''}{', clean feet' if a.clean_feet else ', raw feet (no clean feet)'})\n\n{table}\n")
+                                  clean_feet=a.clean_feet, use_critic=not a.no_critic, rerank=a.rerank, retriever_dir=a.retriever)
+        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{', no critic' if a.no_critic else ''}{f', best of {a.rerank}' if a.rerank > 1 else ''}{', clean feet' if a.clean_feet else ', raw feet (no clean feet)'})\n\n{table}\n")
         print(out[-1], flush=True)
     out.append(f"Report made in {time.time() - t0:.0f} s.\n")
     if a.out: Path(a.out).write_text("\n".join(out))
