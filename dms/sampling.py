@@ -147,7 +147,7 @@ def bf16_copy(model: MotionGenerator) -> MotionGenerator:
     if module_device(model).type == "cpu" and not native_bf16() and not _BF16:
         get_logger("sampling").warning(
             "bf16=True on a CPU without AVX-512 (torch's CPU capability is %s): bfloat16 products are emulated here "
-            "and can be tens of times slower than float32; leave bf16 off on this machine",
+            "and make sampling several times slower than float32; leave bf16 off on this machine",
             torch.backends.cpu.get_cpu_capability())
     try: key = tuple((t.data_ptr(), t._version) for t in (*model.parameters(), *model.buffers()))
     except RuntimeError: key = tuple(t.data_ptr() for t in model.parameters())   # inference tensors have no version
