@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse, json, logging, os, sys, time, tempfile, traceback, contextlib
 from pathlib import Path
 
-log = logging.getLogger("dms.cli")   # not dms.core.get_logger: importing dms.core loads torch, and `dms --help` stays fast
+log = logging.getLogger("dms.cli")   # not dms.core.get_logger: this module imports no dms module at the top, so `dms --help` stays fast
 
 # %% auto #0
 __all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'VideoProcess',
