@@ -22,7 +22,7 @@ def main(argv=None) -> int:
     import torch
     from pathlib import Path
     from dms.recipes import load_dataset
-    from dms.evaluator import load_evaluator, Reranked, train_retriever, evaluator_config
+    from dms.evaluator import load_evaluator, rerank_with, train_retriever, evaluator_config
     torch.set_num_threads(1)
     if a.train_retriever:
         train = load_dataset("bundled:600", "train", 0)
@@ -35,7 +35,7 @@ def main(argv=None) -> int:
     from dms.harness import evaluate_pipe
     ck, t0 = Path(a.checkpoint), time.time()
     pipe = DMS.from_pretrained(ck)
-    rr = Reranked(pipe, load_evaluator(a.retriever, text_encoder=pipe.text_encoder), n=a.n)
+    rr = rerank_with(pipe, a.n, a.retriever)
     if a.controls:
         ct = run_controls(rr, seeds=(0, 1), steps=24)
         print(f"## Control suite, best of {a.n}: {ct.fraction:.0%}\n\n{ct.to_markdown()}\n", flush=True)
