@@ -27,6 +27,11 @@ VAL = (("wave_left", "a person raises the left hand high and waves", None),
        ("dance_90", "a person dances along to the rhythm", 90.0),
        ("dance_130", "a person dances along to the rhythm", 130.0))
 
+def val_prompts() -> tuple:
+    "VAL as `dms.controls.Prompt`s (the dance prompts carry their tempo)."
+    from dms.controls import Prompt
+    return tuple(Prompt(k, t) if bpm is None else Prompt(k, t, bpm=bpm) for k, t, bpm in VAL)
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("checkpoint", help="pipeline folder")
@@ -36,9 +41,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import torch
     from dms.pipeline import DMS
-    from dms.controls import run_controls, Prompt
+    from dms.controls import run_controls
     torch.set_num_threads(1)
-    prompts = tuple(Prompt(k, t) if bpm is None else Prompt(k, t, bpm=bpm) for k, t, bpm in VAL)
+    prompts = val_prompts()
     pipe = DMS.from_pretrained(a.checkpoint)
     for g in a.guidance:
         ct = run_controls(pipe, seeds=tuple(a.seeds), prompts=prompts, guidance=g, steps=a.steps)

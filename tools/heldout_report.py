@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     from dms.tokenizer_training import load_tokenizer, reconstruction_metrics
     from dms.global_motion import load_global, trajectory_metrics
     from dms.pipeline import DMS
-    from dms.controls import run_controls, BLIND_PROMPTS
+    from dms.controls import run_controls, PROMPTS, BLIND_PROMPTS
     torch.set_num_threads(1)
     ck, t0, out = Path(a.checkpoint), time.time(), []
     test = load_dataset(a.data, "test")
@@ -84,25 +84,18 @@ def main(argv=None) -> int:
     if "skating" in a.sections:
         out.append(skating_section(test, feats, tok, load_global(ck / "global")))
     print("\n".join(out), flush=True)
-    def pipe():
+    suites = [(k, t) for k, t in (("controls", ""), ("blind", ", blind wording"), ("validation", ", validation wording"))
+              if k in a.sections]
+    if suites:
         from dms.evaluator import rerank_with
-        return rerank_with(DMS.from_pretrained(ck), a.rerank, a.retriever or ck / "retriever")
-    if "controls" in a.sections:
-        ct = run_controls(pipe(), seeds=tuple(a.seeds), steps=a.steps, use_critic=not a.no_critic)
-        out.append(f"## Control suite: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of {len(ct.rows)})\n\n"
-                   + ct.to_markdown() + "\n")
-        print(out[-1], flush=True)
-    if "blind" in a.sections:
-        ct = run_controls(pipe(), seeds=tuple(a.seeds), steps=a.steps, prompts=BLIND_PROMPTS, use_critic=not a.no_critic)
-        out.append(f"## Control suite, blind wording: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
-                   f"{len(ct.rows)})\n\n" + ct.to_markdown() + "\n")
-        print(out[-1], flush=True)
-    if "validation" in a.sections:
-        from dms.controls import Prompt
-        from guidance_sweep import VAL                                  # tools/guidance_sweep.py, beside this file
-        val = tuple(Prompt(k, t) if bpm is None else Prompt(k, t, bpm=bpm) for k, t, bpm in VAL)
-        ct = run_controls(pipe(), seeds=tuple(a.seeds), steps=a.steps, prompts=val, use_critic=not a.no_critic)
-        out.append(f"## Control suite, validation wording: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
+        pipe = rerank_with(DMS.from_pretrained(ck), a.rerank, a.retriever or ck / "retriever")    # loaded once for all suites
+    for key, title in suites:
+        if key == "validation":
+            from guidance_sweep import val_prompts                       # tools/guidance_sweep.py, beside this file
+            prompts = val_prompts()
+        else: prompts = BLIND_PROMPTS if key == "blind" else PROMPTS
+        ct = run_controls(pipe, seeds=tuple(a.seeds), steps=a.steps, prompts=prompts, use_critic=not a.no_critic)
+        out.append(f"## Control suite{title}: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
                    f"{len(ct.rows)})\n\n" + ct.to_markdown() + "\n")
         print(out[-1], flush=True)
     if "evaluate" in a.sections:
