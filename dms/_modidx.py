@@ -703,6 +703,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                                 'dms.procedural._clap': ('procedural.html#_clap', 'dms/procedural.py'),
                                 'dms.procedural._dance': ('procedural.html#_dance', 'dms/procedural.py'),
                                 'dms.procedural._envelope': ('procedural.html#_envelope', 'dms/procedural.py'),
+                                'dms.procedural._fill': ('procedural.html#_fill', 'dms/procedural.py'),
                                 'dms.procedural._hand_gesture': ('procedural.html#_hand_gesture', 'dms/procedural.py'),
                                 'dms.procedural._jump': ('procedural.html#_jump', 'dms/procedural.py'),
                                 'dms.procedural._kick': ('procedural.html#_kick', 'dms/procedural.py'),

@@ -15,8 +15,8 @@ from .skeleton import forward_kinematics, get_skeleton
 from .representation import mirror_positions
 
 # %% auto #0
-__all__ = ['FPS', 'PACES', 'DANCE_STYLES', 'PROCEDURAL_KINDS', 'AUDIO_RATE', 'rot', 'Pose', 'animate', 'procedural_clip',
-           'procedural_clips']
+__all__ = ['FPS', 'MORE_PER_CLIP', 'MORE_TEMPLATES', 'PACES', 'DANCE_STYLES', 'PROCEDURAL_KINDS', 'AUDIO_RATE', 'rot', 'Pose',
+           'animate', 'procedural_clip', 'procedural_clips']
 
 # %% ../nbs/03b_procedural.ipynb #6aa06c36
 FPS = 30.0
@@ -114,11 +114,234 @@ _SUBJECTS = ("a person", "someone", "a man", "a woman", "the person", "a figure"
 _TIMES = {1: "once", 2: "twice", 3: "three times", 4: "four times"}
 _NUMBERS = {1: "one", 2: "two", 3: "three", 4: "four"}
 
-def _phrase(rng, templates, k: int = 6, **slots) -> list:
-    "`k` distinct captions drawn from `templates` (`{s}` is a subject, the other fields come from `slots`)."
+def _fill(rng, templates, k: int, slots: dict) -> list:
     picks, subjects = rng.permutation(len(templates))[:k], rng.permutation(len(_SUBJECTS))
-    caps = [templates[i].format(s=_SUBJECTS[subjects[n % len(_SUBJECTS)]], **slots) for n, i in enumerate(picks)]
+    return [templates[i].format(s=_SUBJECTS[subjects[n % len(_SUBJECTS)]], **slots) for n, i in enumerate(picks)]
+
+def _phrase(rng, templates, k: int = 6, more: str | None = None, **slots) -> list:
+    """`k` distinct captions drawn from `templates` (`{s}` is a subject, the other fields come from `slots`), then
+    `MORE_PER_CLIP` from the second annotator's `MORE_TEMPLATES[more]`. Those are drawn by a generator seeded from
+    `rng`'s state without drawing from it, so the first `k` captions and everything `rng` gives later stay as they were."""
+    caps = _fill(rng, templates, k, slots)
+    if more is not None:
+        if more not in MORE_TEMPLATES: raise ValueError(f"more must be one of {sorted(MORE_TEMPLATES)}, got {more!r}")
+        caps += _fill(np.random.default_rng(rng.bit_generator.state["state"]["state"]), MORE_TEMPLATES[more], MORE_PER_CLIP, slots)
     return [" ".join(c.split()) for c in caps]
+
+# %% ../nbs/03b_procedural.ipynb #30e22085
+# A second set of phrasings per kind, written by a helper who read only this module (the generators and their
+# slots), never the held-out control prompts: it widens the vocabulary without teaching to the test.
+MORE_PER_CLIP = 4  # captions per clip drawn from this set, after the seven from the generator's own templates
+MORE_TEMPLATES = {
+    "walk": (
+        "{s} {v3} forward{turn}{extra}",
+        "{s} {v2} across the floor{turn}{extra}",
+        "{m2}, {s} {v1} ahead{turn}{extra}",
+        "{s} {v1} in a forward direction {m2}{turn}{extra}",
+        "heading forward {m2}, {s} {v1}{turn}{extra}",
+        "{s} {v2} forward for several steps{turn}{extra}",
+        "{s} {v3} down the path {m1}{turn}{extra}",
+        "{s} {v1} across the room {m1}{turn}{extra}",
+        "{s} {v2}, moving forward {m1}{turn}{extra}",
+        "{s} {v1} forward, covering ground {m2}{turn}{extra}",
+        "{s} {v3} onward {m2}{turn}{extra}",
+        "{s} {v3} {m1}, heading forward{turn}{extra}",
+        "{s} {v2} forward through the space {m1}{turn}{extra}",
+        "starting from a standstill, {s} {v1} forward {m1}{turn}{extra}",
+    ),
+    "turn": (
+        "{s} spins {amount}",
+        "{s} swivels {amount} on the spot",
+        "shuffling the feet, {s} turns {amount}",
+        "{s} turns {short} on the spot",
+        "{s} ends up facing {face}",
+        "{s} pivots {short} in place",
+        "with a few small steps, {s} turns {amount}",
+        "{s} turns their body {amount}",
+        "{s} rotates on the spot, turning {amount}",
+        "{s} turns {amount}, then stands still",
+        "{s}'s whole body rotates {amount}",
+        "a man turns his body {amount} while stepping in place",
+        "a woman pivots {amount} on her feet",
+        "turning {amount} in place",
+    ),
+    "wave": (
+        "{s} flaps the {hand} hand back and forth",
+        "{s} swings the raised {hand} hand from side to side",
+        "{s} signals with the {hand} hand, waving it in the air",
+        "{s} greets with a wave of the {hand} hand",
+        "raising the {hand} arm, {s} waves hello",
+        "{s}'s {hand} hand goes up and waves side to side",
+        "{s} waves to someone using their {hand} hand",
+        "a man raises his {hand} hand and waves",
+        "a woman waves her {hand} hand above her head",
+        "{s} gives a friendly wave with the {hand} hand",
+        "{s} lifts the {hand} arm and moves the forearm side to side",
+        "{s} raises the {hand} hand to wave at someone",
+        "{s} stands and waves the {hand} hand, palm open",
+        "waving hello with the {hand} hand raised",
+    ),
+    "clap": (
+        "{s} claps the hands together to a {tempo} beat",
+        "{s} claps both hands repeatedly",
+        "{s} brings the palms together over and over",
+        "{s} claps at a {tempo} tempo",
+        "{s} gives a round of applause",
+        "{s} keeps clapping to a {tempo} rhythm",
+        "{s} stands and claps along to a {tempo}-paced song",
+        "{s} smacks the palms together in rhythm",
+        "{s} slaps the hands together on each beat",
+        "clapping the hands, {s} keeps time with the {tempo} beat",
+        "{s}'s hands clap together again and again in front of the body",
+        "a man claps his hands to a {tempo} beat",
+        "a woman claps her hands in time with the music",
+        "clapping in front of the chest to a {tempo} rhythm",
+    ),
+    "jump": (
+        "{s} hops {up} {n}",
+        "{s} springs {up} {n} with both feet together",
+        "{s} leaps {how} {where} {n}",
+        "{s} bends the knees and jumps {up} {n}",
+        "crouching first, {s} springs {up} {n}",
+        "{s} takes {count} jump{pl} {where}",
+        "{s} performs {count} two-footed jump{pl} {where}",
+        "{s} jumps {up} {n}, landing softly on both feet",
+        "{s} swings the arms and jumps {up} {n}",
+        "{s} pushes off the ground and jumps {how} {where}, {n}",
+        "{s} lifts off the ground {n}, jumping {up}",
+        "a man bends his knees and leaps {up} {n}",
+        "a woman jumps {where} {n}, swinging her arms",
+        "jumping {up} with both feet, {n}",
+    ),
+    "squat": (
+        "{s} crouches down and comes back up {n}",
+        "{s} sinks into a {deep}squat {n}",
+        "{s} bends their knees and lowers into a {deep}squat {n}",
+        "{s} dips down {n}, bending at the knees",
+        "{s} completes {num} {deep}squat{pl} with the arms held out in front",
+        "with arms extended forward, {s} does {num} {deep}squat{pl}",
+        "{s} lowers the body by bending the knees and rises {n}",
+        "{s} goes down into a crouch and back up {n}",
+        "{s} does {num} {deep}knee bend{pl}",
+        "{s}'s hips drop as they squat down and stand back up {n}",
+        "a man squats {n}, stretching his arms forward",
+        "a woman bends her knees into a {deep}squat and rises {n}",
+        "{s} lowers into a {deep}squat and pushes back up {n}",
+        "squatting down and standing up {n}",
+    ),
+    "point": (
+        "{s} aims the {hand} index finger {where}",
+        "{s} motions {where} with the {hand} index finger",
+        "{s} stretches out the {hand} arm, pointing {where}",
+        "pointing {where}, {s} holds out the {hand} arm",
+        "{s} reaches out with the {hand} arm and points {where} with one finger",
+        "{s} uses their {hand} hand to point {where}",
+        "{s}'s {hand} arm extends and points {where}",
+        "{s} directs attention {where} with the {hand} hand",
+        "{s} shows a direction by pointing {where} with the {hand} hand",
+        "{s} holds the {hand} arm out straight, pointing {where}",
+        "a man lifts his {hand} arm and points {where}",
+        "a woman points {where} with a finger of her {hand} hand",
+        "with the {hand} index finger extended, {s} points {where}",
+        "pointing {where} with the {hand} hand",
+    ),
+    "fist": (
+        "{s} clenches {whose} {n}",
+        "{s} curls the fingers of {whose} inward {n}",
+        "{s} folds the fingers of {whose} closed {n}",
+        "{s} squeezes {whose} shut {n}",
+        "{s} raises {whose} in front of the body and clenches {it} {n}",
+        "holding up {whose}, {s} closes {it} into a tight grip {n}",
+        "{s} balls {whose} up tightly {n}",
+        "{s} makes a gripping motion with {whose} {n}",
+        "{s} clenches and releases {whose} {n}",
+        "{s} tightens {whose}, curling the fingers in {n}",
+        "fingers curling in, {s} clenches {whose} {n}",
+        "a man holds up {whose} and curls his fingers in tightly {n}",
+        "a woman clenches {whose}, squeezing her fingers shut {n}",
+        "clenching {whose} tightly, {n}",
+    ),
+    "open_hand": (
+        "{s} spreads {whose} wide open {n}",
+        "{s} fans out the fingers of {whose} {n}",
+        "{s} uncurls the fingers of {whose} {n}",
+        "{s} raises {whose} and spreads the fingers apart {n}",
+        "holding up {whose}, {s} opens {it} wide {n}",
+        "{s} opens {whose} wide and relaxes {it} again, {n}",
+        "{s} flexes the fingers of {whose} open {n}",
+        "{s} unfolds the fingers of {whose} {n}",
+        "{s} straightens the fingers of {whose} {n}",
+        "{s} splays {whose} open {n}",
+        "fingers stretched wide, {s} holds {whose} open",
+        "a man lifts {whose} and spreads his fingers wide {n}",
+        "a woman opens {whose}, stretching her fingers out {n}",
+        "spreading the fingers of {whose} {n}",
+    ),
+    "dance": (
+        "{s} dances {how} to a {tempo} rhythm",
+        "{s} grooves {how}",
+        "{s} moves to {tempo}-paced music, {how}",
+        "{s} bops to a {tempo} beat, {how}",
+        "{s} boogies to a song with a {tempo} tempo",
+        "{s} moves their body in rhythm, {how}",
+        "{s} is grooving to the music, {how}",
+        "{s} keeps time with the music by {how}",
+        "to a {tempo} beat, {s} dances {how}",
+        "{s} enjoys the music, dancing {how} to the {tempo} rhythm",
+        "a man dances in place to a {tempo} rhythm",
+        "a woman moves her body to a {tempo} beat, {how}",
+        "{s} performs a dance to a {tempo}-paced song",
+        "dancing in place, {how}",
+    ),
+    "stand": (
+        "{s} stands motionless",
+        "{s} is standing still",
+        "{s} stays in place without moving",
+        "{s} stands in one spot",
+        "{s} just stands there",
+        "{s} stands still with the arms at the sides",
+        "{s} remains standing in place",
+        "{s} stands relaxed, barely moving",
+        "{s} stands upright and does not move",
+        "standing still, {s} waits",
+        "{s} pauses, standing in place",
+        "a man stands still with his arms by his sides",
+        "a woman stands quietly in place, her arms relaxed",
+        "standing in place without moving",
+    ),
+    "kick": (
+        "{s} kicks the {leg} leg forward {n}",
+        "{s} kicks {n} with the {leg} foot",
+        "{s} raises the {leg} knee and kicks out {n}",
+        "balancing on one foot, {s} kicks forward with the {leg} leg {n}",
+        "{s} snaps the {leg} foot forward in a kick {n}",
+        "{s} delivers a front kick with the {leg} leg {n}",
+        "{s} swings the {leg} leg up and kicks {n}",
+        "{s}'s {leg} leg kicks out in front {n}",
+        "{s} performs a {leg}-legged kick {n}",
+        "a man kicks forward with his {leg} leg {n}",
+        "a woman stands on one leg and kicks her {leg} foot forward {n}",
+        "{s} chambers the {leg} knee and kicks {n}",
+        "{s} thrusts the {leg} foot forward {n}",
+        "kicking forward with the {leg} foot {n}",
+    ),
+    "step_aside": (
+        "{s} steps sideways to the {side} {n}",
+        "{s} takes {num} step{pl} to the {side}",
+        "{s} shifts to the {side} with {num} sidestep{pl}",
+        "{s} moves over to the {side} {n}",
+        "{s} side-steps toward the {side} {n}",
+        "{s} steps out to the {side} and brings the other foot in {n}",
+        "stepping sideways, {s} moves to the {side} {n}",
+        "{s} shuffles sideways to the {side} {n}",
+        "{s} sidesteps {num} time{pl} to the {side}",
+        "{s} slides to the {side} {n}",
+        "a man steps to his {side} {n}",
+        "a woman takes {num} step{pl} sideways to her {side}",
+        "{s} steps to the {side} and closes the feet together, {n}",
+        "stepping to the {side} {n}",
+    ),
+}
 
 # %% ../nbs/03b_procedural.ipynb #6a637ed6
 # pace: (slowest, fastest) root speed in m/s and steps per second; walking ~1.3 m/s at ~1.9 steps/s, jogging and
@@ -170,9 +393,9 @@ def _walk(t, rng, pace=None, speed=None, turn_deg=None, wave=None, _amp=None):
     turn = "" if turn_deg == 0 else str(rng.choice([f" and turns {side}", f" while turning to the {side}", f", curving to the {side}"]))
     verbs, manners = rng.permutation(_PACE_WORDS[pace][0]), rng.permutation(_PACE_WORDS[pace][1])
     extra = "" if wave is None else f" while waving the {wave} hand"
-    caps = _phrase(rng, _WALK_TEMPLATES, k=7, v1=verbs[0], v2=verbs[1], v3=verbs[2], m1=manners[0], m2=manners[1],
+    caps = _phrase(rng, _WALK_TEMPLATES, k=7, more="walk", v1=verbs[0], v2=verbs[1], v3=verbs[2], m1=manners[0], m2=manners[1],
                    turn=turn, extra=extra)
-    if wave is not None: caps[-1] = f"{rng.choice(_SUBJECTS)} waves the {wave} hand while {_GERUND[pace]}"
+    if wave is not None: caps[6] = f"{rng.choice(_SUBJECTS)} waves the {wave} hand while {_GERUND[pace]}"
     stance = (np.cos(phase) > 0).astype(int)                 # the left leg swings while cos > 0: the right one stands
     params = dict(pace=pace, speed=speed, turn_deg=turn_deg, cadence=cadence, amp=amp) | ({} if wave is None else dict(hand=wave))
     return dict(pose=p, stance=stance, params=params, captions=caps, mirror=wave == "right")
@@ -195,7 +418,7 @@ def _turn(t, rng, turn_deg=None):
     side = "left" if turn_deg > 0 else "right"
     around = abs(turn_deg) >= 180
     amount = "around" if around else str(rng.choice([f"to the {side}", f"{side}", f"90 degrees to the {side}"]))
-    caps = _phrase(rng, _TURN_TEMPLATES, k=7, amount=amount, short="around" if around else side,
+    caps = _phrase(rng, _TURN_TEMPLATES, k=7, more="turn", amount=amount, short="around" if around else side,
                    face="backward" if around else f"the {side}")
     return dict(pose=p, params=dict(turn_deg=turn_deg), captions=caps)
 
@@ -222,7 +445,7 @@ def _wave(t, rng, hand=None, rate_hz=None):
     rate_hz = float(rng.uniform(1.2, 2.5) if rate_hz is None else rate_hz)
     p = _stand(t, rng)
     _wave_arm(p, t, rng, rate_hz)
-    caps = _phrase(rng, _WAVE_TEMPLATES, k=7, hand=hand)
+    caps = _phrase(rng, _WAVE_TEMPLATES, k=7, more="wave", hand=hand)
     return dict(pose=p, params=dict(hand=hand, rate_hz=rate_hz), captions=caps, mirror=hand == "right")
 
 # %% ../nbs/03b_procedural.ipynb #2a23d27a
@@ -240,7 +463,7 @@ def _clap(t, rng, bpm=None):
         p.set_hand(side, "open")
     caps = _phrase(rng, ("{s} claps the hands", "{s} claps along to a beat", "{s} claps to the rhythm", "{s} applauds, clapping steadily",
                          "{s} claps in time with the music", "{s} keeps the beat by clapping", "{s} is clapping the hands together",
-                         "clapping to a {tempo} beat, {s} stands in place"), k=7, tempo="fast" if bpm > 125 else "slow" if bpm < 95 else "steady")
+                         "clapping to a {tempo} beat, {s} stands in place"), k=7, more="clap", tempo="fast" if bpm > 125 else "slow" if bpm < 95 else "steady")
     return dict(pose=p, params=dict(bpm=bpm, beat_offset=offset), captions=caps, audio_bpm=bpm)
 
 # %% ../nbs/03b_procedural.ipynb #dd5a730c
@@ -273,7 +496,7 @@ def _jump(t, rng, height=None, count=None, forward=None):
     caps = _phrase(rng, ("{s} jumps {up} {n}", "{s} jumps {how} {where}", "{s} crouches and jumps {up} {n}", "{s} hops {n} with both feet",
                          "{s} does {count} jump{pl} {where}", "{s} leaps {up} {n}", "{s} jumps {count} times {where}",
                          "bending the knees, {s} jumps {up} {n}", "{s} jumps off the ground {n}", "{s} does a two-footed jump {where}",
-                         "{s} jumps into the air {n}", "{s} makes a jump {where} and lands"), k=7, up=up, n=n, how=how, where=where,
+                         "{s} jumps into the air {n}", "{s} makes a jump {where} and lands"), k=7, more="jump", up=up, n=n, how=how, where=where,
                    count=str(rng.choice([str(count), _NUMBERS[count]])), pl="s" if count > 1 else "")
     return dict(pose=p, flight=flight, glide=glide, captions=caps,
                 params=dict(height=height, count=count, forward=forward, air_time=float(air)))
@@ -293,7 +516,7 @@ def _squat(t, rng, depth=None, count=None):
     caps = _phrase(rng, ("{s} does {num} {deep}squat{pl}", "{s} squats down and stands up {n}", "{s} bends the knees into a {deep}squat and rises {n}",
                          "{s} squats {n} with arms stretched forward", "{s} performs {num} {deep}squat{pl}", "{s} lowers the hips and rises {n}",
                          "{s} crouches down {n}, then stands", "arms forward, {s} squats {n}", "{s} drops into a {deep}squat {n}",
-                         "{s} goes down into a {deep}squat and back up {n}", "{s} bends down at the knees and stands back up {n}"), k=7, n=n, deep=deep, pl=pl,
+                         "{s} goes down into a {deep}squat and back up {n}", "{s} bends down at the knees and stands back up {n}"), k=7, more="squat", n=n, deep=deep, pl=pl,
                    num=str(rng.choice([str(count), _NUMBERS[count]])))
     return dict(pose=p, params=dict(depth=depth, count=count), captions=caps)
 
@@ -314,7 +537,7 @@ def _point(t, rng, hand=None, direction=None):
                          "{s} extends the {hand} arm to point {where}", "with the {hand} hand, {s} points {where}",
                          "{s} gestures {where} with the {hand} index finger", "{s} lifts the {hand} hand and points {where}",
                          "{s} points {where} using the {hand} arm", "{s} sticks out the {hand} arm and points {where}",
-                         "{s} indicates something {where} with the {hand} hand"), k=7, hand=hand, where=where)
+                         "{s} indicates something {where} with the {hand} hand"), k=7, more="point", hand=hand, where=where)
     return dict(pose=p, params=dict(hand=hand, direction=direction), captions=caps, mirror=hand == "right")
 
 # %% ../nbs/03b_procedural.ipynb #5947fc2b
@@ -345,7 +568,7 @@ def _hand_gesture(t, rng, kind, hand=None, count=None):
                 "{s} shows an open palm with {whose}", "{s} stretches the fingers of {whose} apart {n}", "with {whose}, {s} opens the fingers wide",
                 "{s} holds up {whose} and spreads the fingers", "{s} opens up {whose} {n}", "{s} splays the fingers of {whose}",
                 "{s} unclenches {whose}", "{s} extends the fingers of {whose}")
-    caps = _phrase(rng, caps, k=7, whose=whose, n=n, it=it)
+    caps = _phrase(rng, caps, k=7, more=kind, whose=whose, n=n, it=it)
     return dict(pose=p, params=dict(hand=hand, count=count), captions=caps, mirror=hand == "right")
 
 # %% ../nbs/03b_procedural.ipynb #3efd86c5
@@ -385,7 +608,7 @@ def _dance(t, rng, bpm=None, style=None):
     caps = _phrase(rng, ("{s} dances to a {tempo} beat", "{s} dances in place to the music, {how}", "{s} grooves to a {tempo} song",
                          "{s} moves to the rhythm of the music, {how}", "{s} dances to the beat", "{how}, {s} dances to a {tempo} rhythm",
                          "{s} is dancing to {tempo} music", "{s} follows the beat of the music", "{s} dances {how}",
-                         "{s} is dancing, {how}", "{s} dances along to a {tempo} tune", "{s} dances to the {tempo} music"), k=7, tempo=tempo, how=how)
+                         "{s} is dancing, {how}", "{s} dances along to a {tempo} tune", "{s} dances to the {tempo} music"), k=7, more="dance", tempo=tempo, how=how)
     return dict(pose=p, stance=stance, params=dict(bpm=bpm, style=style, beat_offset=offset), captions=caps, audio_bpm=bpm)
 
 # %% ../nbs/03b_procedural.ipynb #47771e4b
@@ -394,7 +617,7 @@ def _still(t, rng):
     caps = _phrase(rng, ("{s} stands still", "{s} stands in place", "{s} stands and waits", "{s} is standing quietly",
                          "{s} remains still", "{s} stays where they are, standing", "{s} stands without moving",
                          "{s} waits, standing upright", "{s} stays still", "{s} stands idle", "{s} stands calmly in one spot",
-                         "{s} keeps still while standing", "{s} holds still", "{s} does nothing, just standing"), k=7)
+                         "{s} keeps still while standing", "{s} holds still", "{s} does nothing, just standing"), k=7, more="stand")
     return dict(pose=p, params={}, captions=caps)
 
 def _kick(t, rng, leg=None, height=None, count=None):
@@ -415,7 +638,7 @@ def _kick(t, rng, leg=None, height=None, count=None):
     caps = _phrase(rng, ("{s} kicks with the {leg} leg", "{s} kicks forward with the {leg} foot", "{s} does a front kick with the {leg} leg",
                          "{s} lifts the {leg} leg and kicks {n}", "standing on one leg, {s} kicks with the {leg} foot",
                          "{s} kicks {n} with the {leg} leg", "with the {leg} foot, {s} kicks forward", "{s} throws a {leg} leg kick"),
-                   k=7, leg=leg, n=n)
+                   k=7, more="kick", leg=leg, n=n)
     return dict(pose=p, stance=np.ones(len(t), int), params=dict(leg=leg, height=height, count=count), captions=caps,
                 mirror=leg == "right")
 
@@ -440,7 +663,7 @@ def _step_aside(t, rng, side=None, count=None, width=None):
     caps = _phrase(rng, ("{s} steps to the {side}", "{s} takes a step to the {side}", "{s} sidesteps to the {side} {n}",
                          "{s} moves sideways to the {side}", "{s} shuffles to the {side}", "{s} steps aside to the {side}",
                          "to the {side}, {s} takes {num} side step{pl}", "{s} slides over to the {side} with side steps"),
-                   k=7, side=side, n=n, num=_NUMBERS[count], pl="s" if count > 1 else "")
+                   k=7, more="step_aside", side=side, n=n, num=_NUMBERS[count], pl="s" if count > 1 else "")
     return dict(pose=p, stance=stance, params=dict(side=side, count=count, width=width), captions=caps, mirror=side == "right")
 
 # %% ../nbs/03b_procedural.ipynb #e8174810
