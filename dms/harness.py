@@ -20,12 +20,17 @@ __all__ = ['log', 'COLUMNS', 'wave_side', 'EvalCase', 'eval_cases', 'repeat_rng'
            'evaluate_pipe']
 
 # %% ../nbs/08c_harness.ipynb #992bbe0a
-_WAVE = re.compile(r"\bwav(?:e|es|ing)\b(?:\W+\w+){0,4}?\W+(left|right)\b|\b(left|right)\b(?:\W+\w+){0,2}?\W+(?:hand|arm)\b.*\bwav", re.I)
+# a wave named by its verb ("waves the left hand"), by a side-to-side verb with the hand or arm named ("flaps the
+# right hand", "swinging the raised left hand"), or by the hand first and the motion after ("right hand waving",
+# "lifts the left arm and moves the forearm side to side"); a side without a hand or arm ("swings the left leg") is none
+_WAVE = re.compile(r"\bwav(?:e|es|ing)\b(?:\W+\w+){0,4}?\W+(left|right)\b"
+                   r"|\b(?:flap|flaps|flapping|swing|swings|swinging)\b(?:\W+\w+){0,3}?\W+(left|right)\W+(?:hand|arm)\b"
+                   r"|\b(left|right)\b(?:\W+\w+){0,2}?\W+(?:hand|arm)\b.*(?:\bwav|\bside to side\b|\bback and forth\b)", re.I)
 
 def wave_side(caption: str) -> str | None:
     "'left'/'right' when `caption` asks to wave that hand ('waves the left hand', 'right hand waving'), else None."
     m = _WAVE.search(caption)
-    return (m.group(1) or m.group(2)).lower() if m else None
+    return next(g for g in m.groups() if g).lower() if m else None
 
 # %% ../nbs/08c_harness.ipynb #d13a4ea4
 @dataclass
