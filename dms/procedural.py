@@ -15,8 +15,8 @@ from .skeleton import forward_kinematics, get_skeleton
 from .representation import mirror_positions
 
 # %% auto #0
-__all__ = ['FPS', 'MORE_PER_CLIP', 'MORE_TEMPLATES', 'PACES', 'DANCE_STYLES', 'PROCEDURAL_KINDS', 'AUDIO_RATE', 'rot', 'Pose',
-           'animate', 'procedural_clip', 'procedural_clips']
+__all__ = ['FPS', 'MORE_PER_CLIP', 'MORE_TEMPLATES', 'PACES', 'DANCE_STYLES', 'DANCE_WAVE_SHARE', 'PROCEDURAL_KINDS',
+           'AUDIO_RATE', 'rot', 'Pose', 'animate', 'procedural_clip', 'procedural_clips']
 
 # %% ../nbs/03b_procedural.ipynb #6aa06c36
 FPS = 30.0
@@ -574,7 +574,22 @@ def _hand_gesture(t, rng, kind, hand=None, count=None):
 # %% ../nbs/03b_procedural.ipynb #3efd86c5
 DANCE_STYLES = ("bounce", "arms", "sway", "step")
 
-def _dance(t, rng, bpm=None, style=None):
+# Some dancers also wave one hand, in time with the beat (the demo's prompt is such a combination). Whether and with
+# which hand is drawn from a generator seeded from `rng`'s state without drawing from it, so a dance that does not wave
+# is exactly the dance it was before, and the train/test families stay the same.
+DANCE_WAVE_SHARE = 0.4  # the fraction of dance clips that wave
+_DANCE_WAVE_TEMPLATES = (
+    "{s} dances to the music while waving the {hand} hand", "{s} waves the {hand} hand while dancing to a {tempo} beat",
+    "dancing to the beat, {s} waves the {hand} hand", "{s} dances {how} and waves the {hand} hand in the air",
+    "{s} grooves to a {tempo} song, waving the {hand} hand", "{s} raises the {hand} hand and waves it while dancing",
+    "{s} dances in place with the {hand} hand up, waving", "while dancing to {tempo} music, {s} waves with the {hand} hand",
+    "{s} moves to the rhythm and waves the {hand} arm", "{s} is dancing and waving the {hand} hand",
+    "{s} dances, waving hello with the {hand} hand", "{s} keeps the beat with the body and waves the {hand} hand")
+
+def _dance(t, rng, bpm=None, style=None, wave=None):
+    side_rng = np.random.default_rng([rng.bit_generator.state["state"]["state"], 1])
+    if wave is None: wave = str(side_rng.choice(["left", "right"])) if side_rng.random() < DANCE_WAVE_SHARE else "none"
+    if wave not in ("left", "right", "none"): raise ValueError(f"wave must be 'left', 'right' or 'none', got {wave!r}")
     bpm = float(rng.uniform(70, 160) if bpm is None else bpm)
     style = str(rng.choice(list(DANCE_STYLES)) if style is None else style)
     if style not in DANCE_STYLES: raise ValueError(f"style must be one of {DANCE_STYLES}, got {style!r}")
@@ -603,13 +618,20 @@ def _dance(t, rng, bpm=None, style=None):
         stance = left_up.astype(int)                          # the right foot stands while the left one is up
     p.turn(6, "y", env * 0.2 * half).turn(15, "x", 0.1 * dip)
     for side in ("left", "right"): p.set_hand(side, "relaxed")
+    if wave != "none": _wave_arm(p, t, side_rng, rate_hz=bpm / 60)   # drawn on the left; a right wave is mirrored
     tempo = "fast" if bpm > 125 else "slow" if bpm < 95 else "steady"
     how = {"bounce": "bouncing on the knees", "arms": "swinging the arms", "sway": "swaying the hips", "step": "stepping on the beat"}[style]
     caps = _phrase(rng, ("{s} dances to a {tempo} beat", "{s} dances in place to the music, {how}", "{s} grooves to a {tempo} song",
                          "{s} moves to the rhythm of the music, {how}", "{s} dances to the beat", "{how}, {s} dances to a {tempo} rhythm",
                          "{s} is dancing to {tempo} music", "{s} follows the beat of the music", "{s} dances {how}",
                          "{s} is dancing, {how}", "{s} dances along to a {tempo} tune", "{s} dances to the {tempo} music"), k=7, more="dance", tempo=tempo, how=how)
-    return dict(pose=p, stance=stance, params=dict(bpm=bpm, style=style, beat_offset=offset), captions=caps, audio_bpm=bpm)
+    params = dict(bpm=bpm, style=style, beat_offset=offset)
+    if wave != "none":  # every caption names the waving hand: seven of ours, four of the second writer's with the wave added
+        more = tuple(m + ", waving the {hand} hand" for m in MORE_TEMPLATES["dance"])
+        slots = dict(tempo=tempo, how=how, hand=wave)
+        caps = [" ".join(c.split()) for c in _fill(side_rng, _DANCE_WAVE_TEMPLATES, 7, slots) + _fill(side_rng, more, MORE_PER_CLIP, slots)]
+        params["hand"] = wave
+    return dict(pose=p, stance=stance, params=params, captions=caps, audio_bpm=bpm, mirror=wave == "right")
 
 # %% ../nbs/03b_procedural.ipynb #47771e4b
 def _still(t, rng):
