@@ -857,6 +857,8 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                                'dms.rest_pose.finger_rotations': ('rest_pose.html#finger_rotations', 'dms/rest_pose.py')},
             'dms.sampling': { 'dms.sampling.SampleConfig': ('sampling.html#sampleconfig', 'dms/sampling.py'),
                               'dms.sampling.SampleConfig.__post_init__': ('sampling.html#sampleconfig.__post_init__', 'dms/sampling.py'),
+                              'dms.sampling.SampleConfig.critic_steps': ('sampling.html#sampleconfig.critic_steps', 'dms/sampling.py'),
+                              'dms.sampling.SampleConfig.guided_steps': ('sampling.html#sampleconfig.guided_steps', 'dms/sampling.py'),
                               'dms.sampling.SampleConfig.network_passes': ('sampling.html#sampleconfig.network_passes', 'dms/sampling.py'),
                               'dms.sampling.SampleConfig.replace': ('sampling.html#sampleconfig.replace', 'dms/sampling.py'),
                               'dms.sampling.Span': ('sampling.html#span', 'dms/sampling.py'),

@@ -110,7 +110,8 @@ def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32
 # %% ../nbs/07a_bench.ipynb #d8f19930
 def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24, repeats: int = 3,
                    guidance: float = 6.0, use_critic: bool = True, bf16: bool = False, window: int = 0,
-                   text_len: int = 16, seed: int = 0, ar: bool = True, clock: str = "wall", compile: bool = False) -> dict:
+                   text_len: int = 16, seed: int = 0, ar: bool = True, clock: str = "wall", compile: bool = False,
+                   guidance_until: float = 1.0, critic_until: float = 1.0) -> dict:
     "Time the masked sampler and the AR baseline (`clock` 'wall' or 'cpu'); returns the JSON-able result dict."
     from dms.sampling import sample_long
     if clock not in CLOCKS: raise ValueError(f"clock must be one of {list(CLOCKS)}, got {clock!r}")
@@ -122,7 +123,7 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     text, mask = torch.randn(1, text_len, cfg.text_dim), torch.ones(1, text_len, dtype=torch.bool)
     audio = torch.randn(1, n * cfg.downsample, cfg.audio_dim)
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=guidance, use_critic=use_critic, seed=seed,
-              compile=compile)
+              compile=compile, guidance_until=guidance_until, critic_until=critic_until)
     run = (lambda st=None: sample_long(model, n, window=window, stats=st, **kw)) if window else \
           (lambda st=None: sample(model, n, stats=st, **kw))
     st, t0 = {}, CLOCKS[clock](); run(st)                                # warm-up (and compiling), counts evaluations
@@ -145,7 +146,8 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     gf = fl["flops"] / (mlm_ms * 1e-3) / 1e9
     res.update(mlm_gflops=round(gf, 2), matmul_gflops=round(mm, 2), efficiency=round(gf / mm, 2),
                params=model.num_params(), threads=torch.get_num_threads(), bf16=bf16, window=window or None,
-               clock=clock, load_avg=round(os.getloadavg()[0], 2), compile=compile, first_ms=round(first_ms, 1))
+               clock=clock, load_avg=round(os.getloadavg()[0], 2), compile=compile, first_ms=round(first_ms, 1),
+               guidance_until=guidance_until, critic_until=critic_until)
     return res
 
 # %% ../nbs/07a_bench.ipynb #2eef9183
@@ -254,8 +256,13 @@ def _add_sampling(sub):
                    help="SampleConfig(compile=True): torch.compile the passes (first_ms in the JSON includes compiling)")
     p.add_argument("--clock", default="wall", choices=list(CLOCKS),
                    help="wall time, or this process's CPU time (steadier on a shared machine; use with --threads 1)")
+    p.add_argument("--guidance-until", type=float, default=1.0,
+                   help="guide only the first fraction of the steps (SampleConfig.guidance_until; default 1: all)")
+    p.add_argument("--critic-until", type=float, default=1.0,
+                   help="re-mask by the critic only in the first fraction of the steps (SampleConfig.critic_until)")
     p.set_defaults(func=lambda a: bench_sampling(a.config, a.seconds, a.steps, a.repeats, a.guidance, not a.no_critic,
-                                                 a.bf16, a.window, ar=not a.no_ar, clock=a.clock, compile=a.compile))
+                                                 a.bf16, a.window, ar=not a.no_ar, clock=a.clock, compile=a.compile,
+                                                 guidance_until=a.guidance_until, critic_until=a.critic_until))
 
 def _pipeline_options(p):
     "Options shared by the benchmarks that run a whole pipeline (longform, stream)."

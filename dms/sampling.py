@@ -94,6 +94,8 @@ class SampleConfig:
     bf16: bool = False           # run a bfloat16 copy of the network (fast on AVX-512 BF16 / AMX; tokens differ)
     autocast: bool = False       # CPU autocast to bfloat16 instead (slower than bf16: it re-casts weights per op)
     compile: bool = False        # run the passes through torch.compile (a minute of compiling, then faster passes)
+    guidance_until: float = 1.0  # guide in the first fraction of the steps; after it, the conditional pass alone (half the batch)
+    critic_until: float = 1.0    # re-mask by the critic in the first fraction of the steps; after it, by confidence (no critic pass)
 
     def __post_init__(self):
         if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
@@ -102,6 +104,10 @@ class SampleConfig:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
                 raise ValueError(f"{name} must be a finite number, got {v!r}")
+        for name in ("guidance_until", "critic_until"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not 0 <= v <= 1:
+                raise ValueError(f"{name} must be a fraction of the steps in [0, 1], got {v!r}")
         if self.temperature < 0: raise ValueError(f"temperature must be >= 0, got {self.temperature}")
         if self.top_k is not None and int(self.top_k) < 1: raise ValueError(f"top_k must be >= 1 or None, got {self.top_k}")
         if self.top_p is not None and not 0 < self.top_p <= 1: raise ValueError(f"top_p must be in (0, 1] or None, got {self.top_p}")
@@ -114,10 +120,18 @@ class SampleConfig:
         if bad: raise ValueError(f"unknown decoding setting(s) {bad}; SampleConfig has {known}")
         return replace(self, **settings)
 
+    def guided_steps(self) -> int:
+        "How many of the first steps run the guided (conditional + unconditional) pass: `guidance_until` of `steps`, rounded up."
+        return math.ceil(self.guidance_until * self.steps - 1e-9)
+
+    def critic_steps(self) -> int:
+        "How many steps re-mask by the critic (the last step re-masks nothing): `critic_until` of `steps`, rounded up."
+        return min(math.ceil(self.critic_until * self.steps - 1e-9), self.steps - 1) if self.use_critic else 0
+
     @property
     def network_passes(self) -> int:
-        "Sequential network evaluations of one window: `2 * steps - 1` with the critic, `steps` without."
-        return 2 * self.steps - 1 if self.use_critic else self.steps
+        "Sequential network evaluations of one window: `2 * steps - 1` with the critic on every step, `steps` without."
+        return self.steps + self.critic_steps()
 
 def sample_config(cfg: SampleConfig | None = None, **settings) -> SampleConfig:
     "`cfg` (default `SampleConfig()`) with those `settings` that are not None (for keywords that default to None)."
@@ -183,12 +197,12 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
         if known is not None: x = torch.where(known_mask, known, x)
         free = ~known_mask                                                                    # positions to generate
         n_free = free.sum(1)                                                                  # (b, k)
-        evals = 0
+        evals, n_guided, n_critic = 0, sc.guided_steps(), sc.critic_steps()
         for s in range(steps):
             r = (s + 1) / steps
             n_next = torch.floor(n_free * math.cos(math.pi / 2 * r)).long() if s < steps - 1 else torch.zeros_like(n_free)
             # 1. predict every masked token (cond + uncond in one forward)
-            if use_cfg:
+            if use_cfg and s < n_guided:
                 lg = net.infer(torch.cat([x, x]), ctx, "logits", trunk); evals += 1
                 lg = cfg_logits(*lg.float().chunk(2), sc.guidance)
             else:
@@ -200,7 +214,7 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
             x_hat = torch.where(is_mask, _sample_codes(lg, temp, gen), x)
             if int(n_next.sum()) == 0 or s == steps - 1: x = x_hat; break
             # 3. score: critic on the filled grid, or confidence of the new samples
-            if sc.use_critic:
+            if s < n_critic:
                 score = net.infer(x_hat, ctx_c, "critic", trunk).float(); evals += 1          # (b, n, k)
             else:
                 logp = lg.log_softmax(-1).gather(-1, x_hat[..., None])[..., 0]

@@ -47,6 +47,10 @@ def main(argv=None) -> int:
     ap.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
                     help="evaluate motion as generate writes it, feet cleaned (default); --no-clean-feet: the raw decoded motion")
     ap.add_argument("--no-critic", action="store_true", help="re-mask by confidence instead of the token critic")
+    ap.add_argument("--guidance-until", type=float, default=1.0,
+                    help="guide only the first fraction of the decoding steps (SampleConfig.guidance_until; default 1: all)")
+    ap.add_argument("--critic-until", type=float, default=1.0,
+                    help="re-mask by the critic only in the first fraction of the steps, by confidence after (default 1: all)")
     ap.add_argument("--rerank", type=int, default=1, help="best of N candidates by the retriever (dms.evaluator.Reranked; default 1: off)")
     ap.add_argument("--retriever", default=None, help="retriever folder for --rerank (default: CHECKPOINT/retriever)")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
@@ -62,7 +66,10 @@ def main(argv=None) -> int:
     from dms.global_motion import load_global, trajectory_metrics
     from dms.pipeline import DMS
     from dms.controls import run_controls, PROMPTS, BLIND_PROMPTS
+    from dms.sampling import SampleConfig
     torch.set_num_threads(1)
+    decoding = SampleConfig(guidance_until=a.guidance_until, critic_until=a.critic_until)
+    schedule = "".join(f", {name.replace('_', ' ')} {v:g}" for name, v in (("guidance_until", a.guidance_until), ("critic_until", a.critic_until)) if v < 1)
     ck, t0, out = Path(a.checkpoint), time.time(), []
     test = load_dataset(a.data, "test")
     feats = [motion_features(c.positions, "gpvc") for c in test]
@@ -94,14 +101,15 @@ def main(argv=None) -> int:
             from guidance_sweep import val_prompts                       # tools/guidance_sweep.py, beside this file
             prompts = val_prompts()
         else: prompts = BLIND_PROMPTS if key == "blind" else PROMPTS
-        ct = run_controls(pipe, seeds=tuple(a.seeds), steps=a.steps, prompts=prompts, use_critic=not a.no_critic)
-        out.append(f"## Control suite{title}: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
+        ct = run_controls(pipe, seeds=tuple(a.seeds), steps=a.steps, prompts=prompts, use_critic=not a.no_critic, cfg=decoding)
+        out.append(f"## Control suite{title}{schedule}: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
                    f"{len(ct.rows)})\n\n" + ct.to_markdown() + "\n")
         print(out[-1], flush=True)
     if "evaluate" in a.sections:
         table = evaluate_pipeline(ck, data=a.data, repeats=a.repeats, steps=a.steps, evaluator_dir=a.evaluator, progress=False,
-                                  clean_feet=a.clean_feet, use_critic=not a.no_critic, rerank=a.rerank, retriever_dir=a.retriever)
-        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{', no critic' if a.no_critic else ''}{f', best of {a.rerank}' if a.rerank > 1 else ''}{', clean feet' if a.clean_feet else ', raw feet (no clean feet)'})\n\n{table}\n")
+                                  clean_feet=a.clean_feet, use_critic=not a.no_critic, rerank=a.rerank, retriever_dir=a.retriever,
+                                  cfg=decoding)
+        out.append(f"## `dms evaluate` ({a.repeats} repeats, {a.steps} steps{schedule}{', no critic' if a.no_critic else ''}{f', best of {a.rerank}' if a.rerank > 1 else ''}{', clean feet' if a.clean_feet else ', raw feet (no clean feet)'})\n\n{table}\n")
         print(out[-1], flush=True)
     out.append(f"Report made in {time.time() - t0:.0f} s.\n")
     if a.out: Path(a.out).write_text("\n".join(out))
