@@ -96,7 +96,9 @@ def _render_child(conn, paths: list, parent_end):
         msg = conn.recv()
     except (EOFError, OSError, KeyboardInterrupt): return       # the parent gave up before sending a motion
     try:
-        for p in paths: (export_html if p.endswith(".html") else render_video)(msg[0], p, fps=msg[1])
+        for p in paths:   # the main process only waits now, so the frames are shared with a second renderer
+            if p.endswith(".html"): export_html(msg[0], p, fps=msg[1])
+            else: render_video(msg[0], p, fps=msg[1], workers=min(2, os.cpu_count() or 1))
         conn.send(True)
     except BaseException as e: conn.send(f"{type(e).__name__}: {e}")
 

@@ -5,7 +5,7 @@ the static book, and a live widget in Jupyter."""
 
 # %% ../nbs/09_viewer.ipynb #a6b512e5
 from __future__ import annotations
-import os, math, dataclasses
+import os, sys, math, dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -15,8 +15,8 @@ from .core import check_array, to_numpy, atomic_write
 # %% auto #0
 __all__ = ['PART_NAMES', 'FIGURES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets',
            'offscreen_pyvista', 'blend_color', 'add_shaded', 'TubeFigure', 'CameraView', 'Canvas', 'Scene',
-           'render_png', 'render_frames', 'MannequinFigure', 'SticksInMannequin', 'render_video', 'preload',
-           'embed_video', 'playback_controls', 'show']
+           'render_png', 'render_frames', 'MannequinFigure', 'SticksInMannequin', 'video_frames', 'render_video',
+           'preload', 'embed_video', 'playback_controls', 'show']
 
 # %% ../nbs/09_viewer.ipynb #e2b10bbc
 from .skeleton import PARTS
@@ -477,10 +477,59 @@ def _x264_params(crf: int, preset: str, threads: int, quality: float | None) -> 
     if int(threads) < 0: raise ValueError(f"threads must be >= 0 (0: x264 picks), got {threads}")
     return ["-crf", str(int(crf)), "-preset", preset, "-threads", str(int(threads))]
 
+def _render_part(motions, scene_kw: dict, lo: int, hi: int, path: str):
+    "In a forked child of `video_frames`: frames `[lo, hi)` of the scene into the `.npy` at `path`, or the error into `path.err`."
+    try:
+        with Scene(motions, **scene_kw) as sc:
+            out = np.lib.format.open_memmap(path, mode="w+", dtype=np.uint8, shape=(hi - lo, sc.size[1], sc.size[0], 3))
+            for f in range(lo, hi): sc.set_frame(f); out[f - lo] = sc.image()
+            out.flush(); del out
+        return 0
+    except BaseException as e:
+        Path(path + ".err").write_text(f"{type(e).__name__}: {e}")
+        return 1
+
+def video_frames(motions, workers: int = 1, **scene_kw):
+    """Yield every frame of `Scene(motions, **scene_kw)` in order. With `workers` > 1 (Linux), the frames are cut into
+    that many runs and all but the first are rendered meanwhile by children forked before any render window exists:
+    the same pixels, in about 1/workers of the time where the cores are free."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    n = len(shared_clock(as_tracks(motions, scene_kw.get("skeleton"), scene_kw.get("fps"), scene_kw.get("names")),
+                         scene_kw.get("fps"))[1])
+    workers = min(workers, max(1, n // 30)) if sys.platform.startswith("linux") else 1   # a second of frames per worker at least
+    if workers == 1:
+        with Scene(motions, **scene_kw) as sc: yield from sc.frames()
+        return
+    import tempfile, shutil
+    bounds = np.linspace(0, n, workers + 1).round().astype(int)
+    tmp, jobs = tempfile.mkdtemp(prefix="dms-frames-"), []
+    try:
+        for w in range(1, workers):   # os.fork, not multiprocessing: this may itself run in a daemonic process
+            part = os.path.join(tmp, f"part{w}.npy")
+            pid = os.fork()
+            if pid == 0: os._exit(_render_part(motions, scene_kw, int(bounds[w]), int(bounds[w + 1]), part))
+            jobs.append([pid, part])
+        with Scene(motions, **scene_kw) as sc:                   # this process renders the first run
+            for f in range(int(bounds[1])): sc.set_frame(f); yield sc.image()
+        for job in jobs:
+            status = os.waitpid(job[0], 0)[1]; job[0] = None
+            if status != 0:
+                err = Path(job[1] + ".err")
+                raise RuntimeError(f"a render worker failed: {err.read_text() if err.exists() else f'wait status {status}'}")
+            yield from np.load(job[1], mmap_mode="r")
+    finally:
+        for pid, _ in jobs:
+            if pid is not None:   # stopped early (an error here, or the caller stopped iterating): end the child
+                try: os.kill(pid, 9); os.waitpid(pid, 0)
+                except OSError: pass
+        shutil.rmtree(tmp, ignore_errors=True)
+
 def render_video(motions, path, fps: float | None = None, size=(480, 480), skeleton=None, quality: float | None = None,
-                 crf: int = 17, preset: str = "veryfast", threads: int = 1, **scene_kw) -> Path:
+                 crf: int = 17, preset: str = "veryfast", threads: int = 1, workers: int = 1, **scene_kw) -> Path:
     """Render `motions` to an `.mp4` or `.gif` video at `fps` (default: the fastest motion's fps); return the path.
-    The `.mp4` is H.264 at constant quality `crf` with x264's `preset`, on `threads` encoder threads."""
+    The `.mp4` is H.264 at constant quality `crf` with x264's `preset`, on `threads` encoder threads; `workers` > 1
+    renders the frames in that many processes (`video_frames`: the same file, faster where the cores are free)."""
     import imageio.v2 as iio2
     path = Path(path)
     suffix = path.suffix.lower()
@@ -492,19 +541,20 @@ def render_video(motions, path, fps: float | None = None, size=(480, 480), skele
     style = scene_kw.pop("style", None) or ViewStyle()
     style = dataclasses.replace(style, multi_samples=style.video_multi_samples)
     scene_kw.setdefault("backend", "auto")
-    with Scene(motions, skeleton=skeleton, fps=fps, size=size, style=style, **scene_kw) as sc:
-        try:
-            if suffix == ".mp4":
-                w = iio2.get_writer(tmp, format="FFMPEG", fps=sc.fps, codec="libx264", quality=None, output_params=x264,
-                                    pixelformat="yuv420p", macro_block_size=16, ffmpeg_log_level="error")
-                with w:
-                    for img in sc.frames(): w.append_data(img)
-            else:
-                import imageio.v3 as iio
-                iio.imwrite(tmp, list(sc.frames()), extension=".gif", duration=1000.0 / sc.fps, loop=0)
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists(): tmp.unlink()
+    scene_kw.update(skeleton=skeleton, fps=fps, size=size, style=style)
+    rate = shared_clock(as_tracks(motions, skeleton, fps, scene_kw.get("names")), fps)[0]
+    try:
+        if suffix == ".mp4":
+            w = iio2.get_writer(tmp, format="FFMPEG", fps=rate, codec="libx264", quality=None, output_params=x264,
+                                pixelformat="yuv420p", macro_block_size=16, ffmpeg_log_level="error")
+            with w:
+                for img in video_frames(motions, workers, **scene_kw): w.append_data(np.ascontiguousarray(img))
+        else:
+            import imageio.v3 as iio
+            iio.imwrite(tmp, list(video_frames(motions, workers, **scene_kw)), extension=".gif", duration=1000.0 / rate, loop=0)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists(): tmp.unlink()
     return path
 
 # %% ../nbs/09_viewer.ipynb #1f2ae14f

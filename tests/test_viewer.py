@@ -426,3 +426,15 @@ def test_mannequin_in_png_video_and_show(tmp_path, wave):
     assert np.abs(iio.imread(img.data).astype(int) - mesh).mean() < 1           # the same still as render_png
     with pytest.raises(ValueError, match="needs a registered skeleton"):
         viewer.Scene(wave[:, :4], skeleton=[-1, 0, 1, 2], figure="mannequin")
+
+
+def test_video_rendered_by_two_processes_is_the_same_file(tmp_path):
+    "`workers=2` forks a second renderer for the later frames: the pixels, and so the H.264 file, are the same."
+    m = walker("smplx52", 64)
+    one = viewer.render_video(m, tmp_path / "one.mp4", size=(96, 96))
+    two = viewer.render_video(m, tmp_path / "two.mp4", size=(96, 96), workers=2)
+    assert one.read_bytes() == two.read_bytes()
+    a, b = list(viewer.video_frames(m, 1, size=(64, 64))), list(viewer.video_frames(m, 2, size=(64, 64)))
+    assert len(a) == len(b) == 64 and all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not list(Path(os.environ.get("TMPDIR", "/tmp")).glob("dms-frames-*/part1.npy"))   # the worker's frames are removed
+    with pytest.raises(ValueError, match="workers must be an int >= 1, got 0"): list(viewer.video_frames(m, 0))
