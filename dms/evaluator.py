@@ -13,7 +13,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from einops import repeat
 from fastcore.basics import patch
-from .core import check_array, get_logger, module_device, seed_everything
+from .core import atomic_write, check_array, get_logger, module_device, seed_everything
 from .representation import FeatureLayout
 
 log = get_logger("evaluator")
@@ -286,9 +286,13 @@ def fit_normalizer(model: Evaluator, items) -> None:
     model.set_normalizer(allf.mean(0), allf.std(0))
 
 def train_evaluator(dataset, config: EvaluatorConfig | None = None, out_dir=None, steps: int = 2000, seed: int = 0,
-                    text_encoder=None, batch_size: int = 32, lr: float = 2e-4, progress: bool = True, **train_kw):
-    "Train a TMR-style `Evaluator` on `dataset` (records or (features, captions)); save to `out_dir` if given. -> `TrainResult`"
+                    text_encoder=None, batch_size: int = 32, lr: float = 2e-4, progress: bool = True, notes: dict | None = None,
+                    **train_kw):
+    """Train a TMR-style `Evaluator` on `dataset` (records or (features, captions)); save to `out_dir` if given, with a
+    `metrics.json` of the run (loss, clips, seed, batch, lr, minutes of wall time, and `notes`). -> `TrainResult`"""
+    import time
     from dms.train import TrainConfig, TrainResult, fit
+    t0 = time.time()
     items = clip_items(dataset)
     if text_encoder is None:
         from dms.text import load_text_encoder
@@ -300,8 +304,11 @@ def train_evaluator(dataset, config: EvaluatorConfig | None = None, out_dir=None
     tcfg = TrainConfig(**{**dict(lr=lr, steps=steps, batch_size=batch_size, seed=seed, warmup=min(100, steps // 10)), **train_kw})
     history = fit(model, evaluator_loss, batch_iterator(items, text_encoder, batch_size, cfg, seed), tcfg, progress=progress)
     model.eval()
-    if out_dir is not None: save_evaluator(model, out_dir, steps=steps, seed=seed, num_clips=len(items))
     metrics = dict(steps=steps, loss=history.last("loss"), num_clips=len(items), data_version=cfg.data_version)
+    if out_dir is not None:
+        save_evaluator(model, out_dir, steps=steps, seed=seed, num_clips=len(items))
+        run = dict(metrics, seed=seed, batch_size=batch_size, lr=lr, train_minutes=round((time.time() - t0) / 60, 1), **(notes or {}))
+        with atomic_write(Path(out_dir) / "metrics.json", "w") as f: json.dump(run, f, indent=1)
     return TrainResult(model, history, metrics)   # `model, history = train_evaluator(...)` still unpacks (until 0.3)
 
 def save_evaluator(model: Evaluator, out_dir, **meta) -> Path:
@@ -385,4 +392,5 @@ def retriever_clips(train_clips, keep: float = 0.8, salt: str = "retriever") -> 
 def train_retriever(train_clips, config: EvaluatorConfig | None = None, out_dir=None, steps: int = 2000, seed: int = 1,
                     keep: float = 0.8, **kw):
     "A TMR-style retriever for `Reranked`: `train_evaluator` on `retriever_clips(train_clips, keep)` with its own seed."
-    return train_evaluator(retriever_clips(train_clips, keep), config, out_dir=out_dir, steps=steps, seed=seed, **kw)
+    notes = dict(kw.pop("notes", None) or {}, role="retriever", keep=keep)
+    return train_evaluator(retriever_clips(train_clips, keep), config, out_dir=out_dir, steps=steps, seed=seed, notes=notes, **kw)

@@ -23,11 +23,15 @@ def toy(n=3, per=2, t=50, seed=0):
 
 def test_train_save_load_roundtrip(tmp_path, te):
     cfg = E.evaluator_config("tiny", min_frames=20, max_frames=40, layers=1)
-    model, hist = E.train_evaluator(toy(), cfg, out_dir=tmp_path / "ev", steps=3, batch_size=4, text_encoder=te, progress=False)
+    model, hist = E.train_evaluator(toy(), cfg, out_dir=tmp_path / "ev", steps=3, batch_size=4, text_encoder=te, progress=False,
+                                   notes=dict(role="check"))
     assert len(hist) >= 1 and np.isfinite(hist.last("loss"))
     assert model.cfg.text_dim == 32 and len(model.cfg.data_version) == 16
     saved = json.loads((tmp_path / "ev" / "config.json").read_text())
     assert saved["data_version"] == model.cfg.data_version
+    run = json.loads((tmp_path / "ev" / "metrics.json").read_text())   # the run describes itself (no hand-written file)
+    assert (run["steps"], run["seed"], run["batch_size"], run["num_clips"]) == (3, 0, 4, len(toy()))
+    assert run["loss"] == hist.last("loss") and run["train_minutes"] >= 0 and run["role"] == "check"
     back = E.load_evaluator(tmp_path / "ev", text_encoder=te)
     feats = [f for f, _ in toy()]
     np.testing.assert_allclose(back.embed_motion(feats), model.embed_motion(feats), atol=1e-6)
