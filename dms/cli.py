@@ -140,6 +140,12 @@ def _audio_arg(args):
     if not Path(args.audio).exists(): raise FileNotFoundError(f"--audio {args.audio!r}: no such file")
     return args.audio
 
+def _schedule(pipe, args):
+    "The pipe's own decoding with --guidance-until / --critic-until where given (None: nothing given, the pipe decides)."
+    given = {k: getattr(args, k, None) for k in ("guidance_until", "critic_until")}
+    if all(v is None for v in given.values()): return None
+    return getattr(getattr(pipe, "pipe", pipe), "decoding").replace(**{k: v for k, v in given.items() if v is not None})
+
 def cmd_generate(args):
     "Text and/or audio (or a timeline) -> one motion file."
     out = _check_out(args.out)
@@ -156,7 +162,8 @@ def cmd_generate(args):
         pipe = rerank_with(pipe, args.rerank, args.retriever or pipeline_folder(args.checkpoint) / "retriever", args.device)
     motion = pipe(text=args.text, audio=_audio_arg(args), seconds=args.seconds, timeline=timeline, part_text=part_text or None,
                   negative_text=args.negative_text, steps=args.steps, guidance=args.guidance, temperature=args.temperature,
-                  seed=args.seed, use_critic=not args.no_critic, progress=not args.quiet, clean_feet=args.clean_feet)
+                  seed=args.seed, use_critic=not args.no_critic, progress=not args.quiet, clean_feet=args.clean_feet,
+                  cfg=_schedule(pipe, args))
     write_motion(motion, out, rig=args.rig)
     print(f"wrote {out} ({motion.positions.shape[0]} frames at {motion.fps:g} fps)")
 
@@ -306,9 +313,10 @@ def _common(p, checkpoint=True, seed: int | None = 0, device: bool = True):
                    + ("(default 0)" if seed is not None else "(default: the recipe's)"))
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
-def _sampling(p, steps: int = 24):
+def _sampling(p, steps: int | None = None):
     p.add_argument("--steps", type=int, default=steps,
-                   help=f"parallel decoding steps (paper: 24; 12 is faster) (default {steps})")
+                   help="parallel decoding steps (paper: 24) " + (f"(default {steps})" if steps else
+                        "(default: the pipeline's own; the bundled model's is 12, guided and critic-scored in the first half)"))
     p.add_argument("--guidance", type=float, default=6.0,
                    help="classifier-free guidance scale s in g = (1+s)c - s u (default 6)")
     p.add_argument("--temperature", type=float, default=0.4,
@@ -353,6 +361,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
                    help="pin planted toes, lift toes dragged along the floor, keep feet above it (only knees, ankles and toes "
                         "move; on by default, --no-clean-feet writes the raw decoded motion)")
+    g.add_argument("--guidance-until", type=float, default=None, metavar="F",
+                   help="guide only the first fraction F of the steps (default: the pipeline's; bundled 0.5)")
+    g.add_argument("--critic-until", type=float, default=None, metavar="F",
+                   help="re-mask by the critic only in the first fraction F of the steps, by confidence after (default: the pipeline's)")
     _sampling(g); _common(g); g.set_defaults(func=cmd_generate)
 
     _add_train(sub); _add_prepare(sub); _add_stream(sub)
@@ -366,7 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="generations per caption, for the confidence intervals (default 20)")
     e.add_argument("--max-texts", type=int, default=None,
                    help="use at most this many test captions (default all)")
-    e.add_argument("--steps", type=int, default=24, help="decoding steps (default 24)")
+    e.add_argument("--steps", type=int, default=None, help="decoding steps (default: the pipeline's own)")
     e.add_argument("--out", metavar="PATH", default=None, help="also write the table: .json or .md")
     e.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
                    help="score the motion as generate writes it, feet cleaned (default); --no-clean-feet scores the raw decoded motion")
@@ -399,7 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--bpm", type=float, default=120.0,
                    help="tempo of the synthesized beat track (default 120)")
     d.add_argument("--seconds", type=float, default=8.0, help="length in seconds (default 8)")
-    d.add_argument("--steps", type=int, default=24, help="decoding steps (default 24)")
+    d.add_argument("--steps", type=int, default=None, help="decoding steps (default: the pipeline's own)")
     _common(d); d.set_defaults(func=cmd_demo)
 
     i = sub.add_parser("info", help="versions and the saved parts a checkpoint holds",

@@ -236,8 +236,8 @@ def check_disjoint(test_clips, train_clips) -> None:
                                 "expected a held-out split such as bundled_clips(split='test')")
 
 # %% ../nbs/08c_harness.ipynb #ee2f1826
-def pipeline_generate_fn(pipe, steps: int = 24, progress: bool = False, **gen_kw):
-    "A `generate_fn` for `evaluate` from a `DMS`-like `pipe`: every caption at its clip's own length (at least 0.5 s)."
+def pipeline_generate_fn(pipe, steps: int | None = None, progress: bool = False, **gen_kw):
+    "A `generate_fn` for `evaluate` from a `DMS`-like `pipe`: every caption at its clip's own length (at least 0.5 s); `steps` None: the pipe's own."
     def generate_fn(texts, audios, seconds, seed):
         items = list(zip(texts, audios, seconds))
         return [pipe(text=t, audio=a, seconds=max(float(s), 0.5), steps=steps, seed=seed * 10_000 + i, **gen_kw).positions
@@ -246,7 +246,7 @@ def pipeline_generate_fn(pipe, steps: int = 24, progress: bool = False, **gen_kw
 
 def _version(model) -> str: return getattr(getattr(model, "cfg", None), "data_version", "")
 
-def evaluate_pipe(pipe, test_clips, evaluator, repeats: int = 20, steps: int = 24, seed: int = 0, name: str = "dms",
+def evaluate_pipe(pipe, test_clips, evaluator, repeats: int = 20, steps: int | None = None, seed: int = 0, name: str = "dms",
                   train_clips=None, out_dir=None, progress: bool = True, **gen_kw) -> EvalTable:
     "Score `pipe` on held-out `test_clips` with the T2M-GPT/MoMask protocol (`evaluate`); `train_clips` are checked disjoint."
     test_clips = list(test_clips)
@@ -257,7 +257,11 @@ def evaluate_pipe(pipe, test_clips, evaluator, repeats: int = 20, steps: int = 2
                          "(dms.evaluator.train_retriever) so the evaluation stays honest")
     table = evaluate(pipeline_generate_fn(pipe, steps, progress, **gen_kw), test_clips, evaluator, repeats=repeats,
                      name=name, seed=seed, progress=progress)
-    table.notes.update(steps=steps, test_families=len({clip_family(c) for c in test_clips}),
+    from dms.sampling import sample_config                 # the decoding the pipe ran: its own, with what was given
+    dec = sample_config(gen_kw.get("cfg") or getattr(getattr(pipe, "pipe", pipe), "decoding", None), steps=steps,
+                        use_critic=gen_kw.get("use_critic"))
+    table.notes.update(steps=dec.steps, guidance_until=dec.guidance_until, critic_until=dec.critic_until,
+                       test_families=len({clip_family(c) for c in test_clips}),
                        checked_disjoint=train_clips is not None, rerank=getattr(pipe, "n", None), **{k: v for k, v in gen_kw.items() if isinstance(v, (int, float, str))})
     if out_dir is not None: table.save(out_dir)
     return table

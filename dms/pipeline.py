@@ -5,7 +5,7 @@
 # %% ../nbs/10_pipeline.ipynb #c0fbd6f9
 from __future__ import annotations
 import json, math, warnings
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field, fields, asdict
 from pathlib import Path
 import numpy as np
 import torch
@@ -19,13 +19,13 @@ from .vqvae import WholeBodyTokenizer
 from .global_motion import GlobalMotionPredictor, load_global
 from .generator import MotionGenerator, load_generator
 from .skeleton import PARTS, skeleton_for_joints
-from .sampling import sample, sample_long, sample_timeline, Span
+from .sampling import SampleConfig, sample, sample_long, sample_timeline, Span
 
 log = get_logger("pipeline")
 
 # %% auto #0
 __all__ = ['log', 'PIPELINE_DIRS', 'pretrained_dir', 'pipeline_folder', 'check_fit', 'DMS', 'tiny_random_pipeline',
-           'chunked_features', 'in_chunks', 'timeline_spans', 'align_xz']
+           'chunked_features', 'in_chunks', 'timeline_spans', 'align_xz', 'decoding_settings', 'pipeline_decoding']
 
 # %% ../nbs/10_pipeline.ipynb #42b4e450
 PIPELINE_DIRS = ("tokenizer", "global", "generator")   # the trained models a pipeline folder must hold
@@ -85,12 +85,15 @@ class DMS:
     "Text/audio -> `Motion`: text encoder, audio features, tokenizer, global predictor and generator (body-only: no global, no audio)."
     def __init__(self, text_encoder: TextEncoder, audio_features: AudioFeatures | None, tokenizer: WholeBodyTokenizer,
                  global_predictor: GlobalMotionPredictor | None, generator: MotionGenerator, max_seconds: float = 600.0,
-                 overlap: int = 10, info: dict | None = None):
+                 overlap: int = 10, info: dict | None = None, decoding: SampleConfig | None = None):
         check_fit(text_encoder, audio_features, tokenizer, global_predictor, generator)
         self.text_encoder, self.audio_features = text_encoder, audio_features
         self.tokenizer, self.generator = tokenizer.eval(), generator.eval()
         self.global_predictor = None if global_predictor is None else global_predictor.eval()
         self.max_seconds, self.overlap, self.info = float(max_seconds), int(overlap), dict(info or {})
+        if decoding is not None and not isinstance(decoding, SampleConfig):
+            raise ValueError(f"decoding must be a SampleConfig (or None), got {type(decoding).__name__}")
+        self.decoding = decoding or SampleConfig()   # the decoding a call uses unless told otherwise (pipeline.json)
         self.fps = tokenizer.fps                                   # 30 (smplx52), 20 (body-only t2m22)
         self.codes, self.skeleton, self.streams = tokenizer.config.codes, tokenizer.config.skeleton, tokenizer.streams
 
@@ -271,7 +274,7 @@ def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, time
     seconds = self._check_seconds(seconds, timeline)
     num_frames = int(round(seconds * self.fps)); n = math.ceil(num_frames / self.frames_per_token)
     aud = self._audio_context(audio, n * self.frames_per_token, sample_rate, needed=num_frames)
-    sc = sample_config(cfg, steps=steps, guidance=guidance, temperature=temperature,
+    sc = sample_config(cfg or self.decoding, steps=steps, guidance=guidance, temperature=temperature,
                        use_critic=use_critic, top_k=top_k, top_p=top_p)
     kw = dict(cfg=sc)
     neg = self._text_context(negative_text) if negative_text else None
@@ -365,6 +368,17 @@ def _audio_from_settings(settings: dict) -> AudioFeatures:
     settings.pop("dim", None)
     return get_audio_features(**settings)
 
+def decoding_settings(cfg: SampleConfig) -> dict:
+    "The fields of `cfg` that differ from `SampleConfig()`'s defaults (what `pipeline.json` stores as 'decoding')."
+    base = SampleConfig()
+    return {f.name: getattr(cfg, f.name) for f in fields(cfg) if getattr(cfg, f.name) != getattr(base, f.name)}
+
+def pipeline_decoding(path=None) -> SampleConfig:
+    "The decoding a pipeline folder was tuned with: its `pipeline.json`'s 'decoding' over `SampleConfig()` (the plain loop if none)."
+    meta_file = pipeline_folder(path) / "pipeline.json"
+    meta = json.loads(meta_file.read_text()) if meta_file.exists() else {}
+    return SampleConfig().replace(**(meta.get("decoding") or {}))
+
 @patch(cls_method=True)
 def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder | None = None, cache=None,
                     **kw) -> "DMS":
@@ -381,6 +395,7 @@ def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder 
     if abs(af.fps - tok.fps) > 1e-6: af = None   # a 20 fps body-only model is text-only (the audio features run at 30 fps)
     gen = load_generator(folder / "generator", device=dev)
     opts = {k: meta[k] for k in ("max_seconds", "overlap") if k in meta}
+    if meta.get("decoding"): opts["decoding"] = pipeline_decoding(folder)   # the settings it was tuned with
     pipe = cls(te, af, tok, glob, gen, info=meta, **{**opts, **kw})
     pipe.feature_cache = audio_cache_dir(False if cache is False else None if cache is None else Path(cache) / "audio")
     return pipe
@@ -396,6 +411,6 @@ def save_pretrained(self: DMS, path) -> Path:
     from dms.generator import save_generator
     save_generator(self.generator, folder / "generator")
     meta = {**self.info, "text_encoder": self.text_encoder.name, "audio": None if self.audio_features is None else self.audio_features.settings(),
-            "max_seconds": self.max_seconds, "overlap": self.overlap}
+            "max_seconds": self.max_seconds, "overlap": self.overlap, "decoding": decoding_settings(self.decoding)}
     with atomic_write(folder / "pipeline.json", "w") as f: json.dump(meta, f, indent=1)
     return folder

@@ -453,7 +453,7 @@ def prepare_shards(data: str, out, seed: int = 0, overwrite: bool = False, progr
     return counts
 
 # %% ../nbs/10b_recipes.ipynb #0424a434
-def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20, max_texts: int | None = None, steps: int = 24,
+def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20, max_texts: int | None = None, steps: int | None = None,
                       seed: int = 0, device=None, out=None, progress: bool = True,
                       evaluator_dir=None, body_model=None, skip_bad: bool = False, clean_feet: bool = True,
                       use_critic: bool = True, rerank: int = 1, retriever_dir=None, cfg=None) -> str:
@@ -488,7 +488,7 @@ def evaluate_pipeline(checkpoint=None, data: str = "bundled", repeats: int = 20,
     # the T2M-GPT/MoMask protocol: each clip generated at its own length, one caption drawn per clip and repeat
     table = evaluate_pipe(pipe, test, evaluator, repeats=repeats, steps=steps, seed=seed, name="dms", train_clips=train,
                           progress=progress, clean_feet=clean_feet, use_critic=use_critic, **({} if cfg is None else dict(cfg=cfg)))
-    table.notes.update(steps=steps, data=data, checkpoint=str(pipeline_folder(checkpoint)),
+    table.notes.update(data=data, checkpoint=str(pipeline_folder(checkpoint)),
                        evaluator=str(evaluator_dir or pipeline_folder(checkpoint) / "evaluator"))
     if t2m: table.notes.update(real_motion="a random crop of a multiple of 4 frames, drawn per repetition (Guo et al.)",
                                test_frames="40-199", statistics="the evaluator's meta/mean.npy, std.npy")

@@ -349,3 +349,23 @@ def test_compile_setting_routes_the_passes_through_the_compiled_trunk(model, con
     assert used == ["logits", "critic"] * 3 + ["logits"]
     assert torch.equal(out, sample(model, 10, steps=4, seed=3, **cond))
     assert SampleConfig(compile=True).network_passes == SampleConfig().network_passes
+
+
+def test_pipeline_decoding_travels_with_the_pipeline(tmp_path):
+    "A pipeline's own decoding (pipeline.json 'decoding') is what a call uses unless told otherwise, and it round-trips."
+    from dms.pipeline import tiny_random_pipeline, DMS, pipeline_decoding, decoding_settings
+    from dms.sampling import SampleConfig
+    pipe = tiny_random_pipeline(window=8)
+    assert pipe.decoding == SampleConfig()
+    pipe.decoding = SampleConfig(steps=3, guidance_until=0.5, critic_until=0.5)
+    m = pipe(text="a person walks", seconds=1.0, seed=0)
+    assert (m.conditions["steps"], m.conditions["guidance_until"], m.conditions["critic_until"]) == (3, 0.5, 0.5)
+    assert pipe(text="a person walks", seconds=1.0, seed=0, steps=2).conditions["steps"] == 2      # a keyword wins
+    plain = pipe(text="a person walks", seconds=1.0, seed=0, cfg=SampleConfig(steps=3)).conditions
+    assert plain["guidance_until"] == 1.0                                                           # and so does cfg
+    folder = pipe.save_pretrained(tmp_path / "p")
+    assert decoding_settings(pipeline_decoding(folder)) == {"steps": 3, "guidance_until": 0.5, "critic_until": 0.5}
+    back = DMS.from_pretrained(folder, text_encoder=pipe.text_encoder, cache=False)
+    assert back.decoding == pipe.decoding
+    with pytest.raises(ValueError, match="decoding must be a SampleConfig"):
+        DMS(pipe.text_encoder, pipe.audio_features, pipe.tokenizer, pipe.global_predictor, pipe.generator, decoding={"steps": 3})

@@ -43,14 +43,14 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default="bundled:400", help="dataset whose test split is used (default bundled:400)")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the evaluate table (the field uses 20)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="seeds of the control suite")
-    ap.add_argument("--steps", type=int, default=24, help="decoding steps")
+    ap.add_argument("--steps", type=int, default=None, help="decoding steps (default: the pipeline's own, its pipeline.json 'decoding')")
     ap.add_argument("--clean-feet", action=argparse.BooleanOptionalAction, default=True,
                     help="evaluate motion as generate writes it, feet cleaned (default); --no-clean-feet: the raw decoded motion")
     ap.add_argument("--no-critic", action="store_true", help="re-mask by confidence instead of the token critic")
-    ap.add_argument("--guidance-until", type=float, default=1.0,
-                    help="guide only the first fraction of the decoding steps (SampleConfig.guidance_until; default 1: all)")
-    ap.add_argument("--critic-until", type=float, default=1.0,
-                    help="re-mask by the critic only in the first fraction of the steps, by confidence after (default 1: all)")
+    ap.add_argument("--guidance-until", type=float, default=None,
+                    help="guide only the first fraction of the decoding steps (SampleConfig.guidance_until; default: the pipeline's)")
+    ap.add_argument("--critic-until", type=float, default=None,
+                    help="re-mask by the critic only in the first fraction of the steps, by confidence after (default: the pipeline's)")
     ap.add_argument("--rerank", type=int, default=1, help="best of N candidates by the retriever (dms.evaluator.Reranked; default 1: off)")
     ap.add_argument("--retriever", default=None, help="retriever folder for --rerank (default: CHECKPOINT/retriever)")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
@@ -66,10 +66,13 @@ def main(argv=None) -> int:
     from dms.global_motion import load_global, trajectory_metrics
     from dms.pipeline import DMS
     from dms.controls import run_controls, PROMPTS, BLIND_PROMPTS
-    from dms.sampling import SampleConfig
+    from dms.pipeline import pipeline_decoding
     torch.set_num_threads(1)
-    decoding = SampleConfig(guidance_until=a.guidance_until, critic_until=a.critic_until)
-    schedule = "".join(f", {name.replace('_', ' ')} {v:g}" for name, v in (("guidance_until", a.guidance_until), ("critic_until", a.critic_until)) if v < 1)
+    given = dict(steps=a.steps, guidance_until=a.guidance_until, critic_until=a.critic_until)
+    decoding = pipeline_decoding(a.checkpoint).replace(**{k: v for k, v in given.items() if v is not None})
+    a.steps = decoding.steps
+    schedule = "".join(f", {name.replace('_', ' ')} {getattr(decoding, name):g}" for name in ("guidance_until", "critic_until")
+                       if getattr(decoding, name) < 1)
     ck, t0, out = Path(a.checkpoint), time.time(), []
     test = load_dataset(a.data, "test")
     feats = [motion_features(c.positions, "gpvc") for c in test]
