@@ -540,6 +540,8 @@ def model_card(folder=None) -> str:
              f"Text encoder: `{meta.get('text_encoder')}` (frozen). Audio features: `{meta.get('audio', {}).get('name')}` "
              f"({meta.get('audio', {}).get('n_mfcc', '?')} MFCC, 30 fps). Files: safetensors weights + JSON configs.", ""]
     if meta.get("data"): lines += [f"Training data: {meta['data']}", ""]
+    if meta.get("decoding"): lines += ["Decoding (what every call uses unless told otherwise; `pipeline.json` 'decoding', the rest "
+                                       "as `dms.sampling.SampleConfig()`): " + ", ".join(f"`{k}={v}`" for k, v in meta["decoding"].items()), ""]
     if meta.get("recipe"): lines += [f"Recipe: `{meta['recipe']}` (`dms/configs/`); made with `dms train all --config "
                                      f"{Path(meta['recipe']).stem} --out DIR`.", ""]
     lines += ["Metrics named `val_*` and `heldout_*` below come from each trainer's own validation clips or windows, "
