@@ -140,14 +140,9 @@ def _audio_arg(args):
     if not Path(args.audio).exists(): raise FileNotFoundError(f"--audio {args.audio!r}: no such file")
     return args.audio
 
-def _schedule(pipe, args):
-    "The pipe's own decoding with --guidance-until / --critic-until where given (None: nothing given, the pipe decides)."
-    given = {k: getattr(args, k, None) for k in ("guidance_until", "critic_until")}
-    if all(v is None for v in given.values()): return None
-    return getattr(getattr(pipe, "pipe", pipe), "decoding").replace(**{k: v for k, v in given.items() if v is not None})
-
 def cmd_generate(args):
     "Text and/or audio (or a timeline) -> one motion file."
+    from dms.sampling import sample_config
     out = _check_out(args.out)
     part_text = parse_part_texts(args.part_text)
     timeline = read_timeline(args.timeline) if args.timeline else None
@@ -163,7 +158,8 @@ def cmd_generate(args):
     motion = pipe(text=args.text, audio=_audio_arg(args), seconds=args.seconds, timeline=timeline, part_text=part_text or None,
                   negative_text=args.negative_text, steps=args.steps, guidance=args.guidance, temperature=args.temperature,
                   seed=args.seed, use_critic=not args.no_critic, progress=not args.quiet, clean_feet=args.clean_feet,
-                  cfg=_schedule(pipe, args))
+                  cfg=sample_config(getattr(pipe, "pipe", pipe).decoding, guidance_until=args.guidance_until,
+                                    critic_until=args.critic_until))   # the pipe's own decoding, with the flags given
     write_motion(motion, out, rig=args.rig)
     print(f"wrote {out} ({motion.positions.shape[0]} frames at {motion.fps:g} fps)")
 

@@ -373,11 +373,14 @@ def decoding_settings(cfg: SampleConfig) -> dict:
     base = SampleConfig()
     return {f.name: getattr(cfg, f.name) for f in fields(cfg) if getattr(cfg, f.name) != getattr(base, f.name)}
 
+def _decoding(meta: dict) -> SampleConfig:
+    "`SampleConfig()` with a `pipeline.json` dict's 'decoding' fields (an unknown name is a ValueError naming it)."
+    return SampleConfig().replace(**(meta.get("decoding") or {}))
+
 def pipeline_decoding(path=None) -> SampleConfig:
     "The decoding a pipeline folder was tuned with: its `pipeline.json`'s 'decoding' over `SampleConfig()` (the plain loop if none)."
     meta_file = pipeline_folder(path) / "pipeline.json"
-    meta = json.loads(meta_file.read_text()) if meta_file.exists() else {}
-    return SampleConfig().replace(**(meta.get("decoding") or {}))
+    return _decoding(json.loads(meta_file.read_text()) if meta_file.exists() else {})
 
 @patch(cls_method=True)
 def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder | None = None, cache=None,
@@ -395,7 +398,7 @@ def from_pretrained(cls: DMS, path=None, device=None, text_encoder: TextEncoder 
     if abs(af.fps - tok.fps) > 1e-6: af = None   # a 20 fps body-only model is text-only (the audio features run at 30 fps)
     gen = load_generator(folder / "generator", device=dev)
     opts = {k: meta[k] for k in ("max_seconds", "overlap") if k in meta}
-    if meta.get("decoding"): opts["decoding"] = pipeline_decoding(folder)   # the settings it was tuned with
+    if meta.get("decoding"): opts["decoding"] = _decoding(meta)   # the settings it was tuned with
     pipe = cls(te, af, tok, glob, gen, info=meta, **{**opts, **kw})
     pipe.feature_cache = audio_cache_dir(False if cache is False else None if cache is None else Path(cache) / "audio")
     return pipe

@@ -355,7 +355,8 @@ def _fit_evaluator(clips, pr, tr, tmp, ckpt, resume, progress, recipe, **_):
     model, hist = res.model, res.history
     metrics = dict(steps=hist[-1].get("step", 0) if hist else 0, loss=hist.last("loss"),
                    data_version=model.cfg.data_version)
-    with atomic_write(tmp / "metrics.json", "w") as f: json.dump(metrics, f, indent=1)
+    run = json.loads((tmp / "metrics.json").read_text())   # train_evaluator's record of the run (seed, batch, lr, minutes)
+    with atomic_write(tmp / "metrics.json", "w") as f: json.dump({**run, **metrics}, f, indent=1)
     hist.to_json(tmp / "history.json")
     return metrics
 

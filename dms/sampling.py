@@ -130,7 +130,7 @@ class SampleConfig:
 
     @property
     def network_passes(self) -> int:
-        "Sequential network evaluations of one window: `2 * steps - 1` with the critic on every step, `steps` without."
+        "Sequential network evaluations of one window: `steps` plus `critic_steps()` (`2 * steps - 1` with the critic throughout)."
         return self.steps + self.critic_steps()
 
 def sample_config(cfg: SampleConfig | None = None, **settings) -> SampleConfig:

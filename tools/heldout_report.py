@@ -64,12 +64,12 @@ def main(argv=None) -> int:
     from dms.representation import motion_features
     from dms.tokenizer_training import load_tokenizer, reconstruction_metrics
     from dms.global_motion import load_global, trajectory_metrics
-    from dms.pipeline import DMS
+    from dms.pipeline import DMS, pipeline_decoding
     from dms.controls import run_controls, PROMPTS, BLIND_PROMPTS
-    from dms.pipeline import pipeline_decoding
+    from dms.sampling import sample_config
     torch.set_num_threads(1)
-    given = dict(steps=a.steps, guidance_until=a.guidance_until, critic_until=a.critic_until)
-    decoding = pipeline_decoding(a.checkpoint).replace(**{k: v for k, v in given.items() if v is not None})
+    decoding = sample_config(pipeline_decoding(a.checkpoint), steps=a.steps, guidance_until=a.guidance_until,
+                             critic_until=a.critic_until)                  # the pipeline's own, with the flags given
     a.steps = decoding.steps
     schedule = "".join(f", {name.replace('_', ' ')} {getattr(decoding, name):g}" for name in ("guidance_until", "critic_until")
                        if getattr(decoding, name) < 1)
