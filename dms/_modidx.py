@@ -187,6 +187,8 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                          'dms.cli.cmd_render': ('cli.html#cmd_render', 'dms/cli.py'),
                          'dms.cli.cmd_stream': ('cli.html#cmd_stream', 'dms/cli.py'),
                          'dms.cli.cmd_train': ('cli.html#cmd_train', 'dms/cli.py'),
+                         'dms.cli.console': ('cli.html#console', 'dms/cli.py'),
+                         'dms.cli.exit_now': ('cli.html#exit_now', 'dms/cli.py'),
                          'dms.cli.main': ('cli.html#main', 'dms/cli.py'),
                          'dms.cli.parse_part_texts': ('cli.html#parse_part_texts', 'dms/cli.py'),
                          'dms.cli.read_timeline': ('cli.html#read_timeline', 'dms/cli.py'),

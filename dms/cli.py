@@ -12,7 +12,7 @@ log = logging.getLogger("dms.cli")   # not dms.core.get_logger: this module impo
 # %% auto #0
 __all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'VideoProcess',
            'cmd_generate', 'cmd_render', 'cmd_demo', 'cmd_info', 'cmd_train', 'cmd_prepare', 'cmd_evaluate',
-           'cmd_stream', 'build_parser', 'main']
+           'cmd_stream', 'build_parser', 'main', 'exit_now', 'console']
 
 # %% ../nbs/10a_cli.ipynb #9f9a88f7
 FORMATS = {".npy": "positions (frames, 52, 3) float32, meters, y up", ".bvh": "BVH animation with finger bones (Blender imports it)",
@@ -312,7 +312,8 @@ def _common(p, checkpoint=True, seed: int | None = 0, device: bool = True):
 def _sampling(p, steps: int | None = None):
     p.add_argument("--steps", type=int, default=steps,
                    help="parallel decoding steps (paper: 24) " + (f"(default {steps})" if steps else
-                        "(default: the pipeline's own; the bundled model's is 12, guided and critic-scored in the first half)"))
+                        "(default: the pipeline's own; the bundled model's is 12, guided and critic-scored in the first half; "
+                        "4 is its fast setting, 2.4x faster and measured to keep the quality of the plain 24 steps)"))
     p.add_argument("--guidance", type=float, default=6.0,
                    help="classifier-free guidance scale s in g = (1+s)c - s u (default 6)")
     p.add_argument("--temperature", type=float, default=0.4,
@@ -472,7 +473,7 @@ def _add_prepare(sub):
 
 # %% ../nbs/10a_cli.ipynb #196f5b02
 def main(argv=None) -> int:
-    "Entry point of the `dms` console script."
+    "The `dms` command line in this process: parse `argv`, run its subcommand, return the exit status."
     ap = build_parser()
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
@@ -494,3 +495,19 @@ def main(argv=None) -> int:
         print(f"dms {args.command}: internal error: {type(e).__name__}: {e} (run with --debug for "
               f"the traceback)", file=sys.stderr)
         return 1
+
+# %% ../nbs/10a_cli.ipynb #cde40710
+def exit_now(code: int = 0):
+    """End this process with status `code` at once: the `atexit` handlers run (log handlers flush, temporary files go)
+    and stdout/stderr are flushed, but the interpreter's teardown of every loaded module is skipped. Once torch is
+    loaded that teardown takes about 0.4 s on a laptop CPU, for nothing a command still needs."""
+    import atexit
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try: stream.flush()
+        except (OSError, ValueError): pass           # closed, or a broken pipe: nothing more can be written anyway
+    os._exit(int(code))
+
+def console():
+    "The `dms` console script: `main()` on the command line, then `exit_now` with its status."
+    exit_now(main())

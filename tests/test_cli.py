@@ -136,6 +136,15 @@ def test_console_script_help():
     assert r.returncode == 0 and "generate" in r.stdout and "demo" in r.stdout
 
 
+def test_console_script_exits_with_the_commands_status(tmp_path):
+    "The console script ends through `exit_now`: a bad input still gives status 2 and its one flushed line."
+    import shutil
+    exe = shutil.which("dms") or str(Path(sys.executable).parent / "dms")      # the installed console script
+    assert "console()" in Path(exe).read_text()                                # installed from pyproject's dms.cli:console
+    r = subprocess.run([exe, "generate", "--text", "walks", "--out", str(tmp_path / "x.obj")], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "unknown format '.obj'" in r.stderr, r.stderr
+
+
 def test_help_does_not_import_torch():
     "`dms --help` stays fast: the CLI module imports nothing heavy until a command runs."
     code = "import sys, dms.cli; dms.cli.build_parser().format_help(); print('torch' in sys.modules)"
