@@ -317,10 +317,13 @@ def align_xz(moving: np.ndarray, fixed: np.ndarray, frames: int = 8, joints=None
 # %% ../nbs/10_pipeline.ipynb #73e74c16
 @patch
 def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_text=None, audio=None, sample_rate=None,
-          steps: int = 24, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
-          blend: int = 4, clean_feet: bool = True) -> Motion:
-    "Regenerate `frames=(start, end)` (default: all) of `parts` of `motion` under new conditions (feet cleaned from `start` on if the body is edited)."
+          steps: int | None = None, guidance: float | None = None, temperature: float | None = None, seed: int = 0,
+          use_critic: bool | None = None, blend: int = 4, clean_feet: bool = True, cfg: SampleConfig | None = None) -> Motion:
+    """Regenerate `frames=(start, end)` (default: all) of `parts` of `motion` under new conditions (feet cleaned from `start`
+    on if the body is edited). The new motion fades in over the span's first `blend` frames and back out over the
+    `blend` frames after it. Decoding: `cfg` (default: the pipeline's own, `self.decoding`), changed by the keywords given."""
     from dms.representation import split_parts, merge_parts
+    from dms.sampling import sample_config
     if not isinstance(motion, Motion): motion = Motion(check_array(motion, "motion", ndim=3))
     parts = self.streams if parts is None else (parts,) if isinstance(parts, str) else tuple(parts)   # None: every stream
     bad = [p for p in parts if p not in self.streams]
@@ -340,8 +343,9 @@ def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_tex
     for p in parts: keep[0, a // f: math.ceil(b / f), self.streams.index(p)] = False
     ctx = self._text_context(text, part_text)
     aud = self._audio_context(audio, n * f, sample_rate, needed=T)
-    kw = dict(text=None if ctx is None else ctx[0], text_mask=None if ctx is None else ctx[1], audio=aud, steps=steps,
-              guidance=guidance, temperature=temperature, use_critic=use_critic, seed=seed, known=tokens, known_mask=keep, batch_size=1)
+    sc = sample_config(cfg or self.decoding, steps=steps, guidance=guidance, temperature=temperature, use_critic=use_critic)
+    kw = dict(text=None if ctx is None else ctx[0], text_mask=None if ctx is None else ctx[1], audio=aud, cfg=sc, seed=seed,
+              known=tokens, known_mask=keep, batch_size=1)
     if n <= self.generator.cfg.window: new_tokens = sample(self.generator, n, **kw)
     else:
         from dms.sampling import sample_long
@@ -350,11 +354,13 @@ def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_tex
     old_p = split_parts(feats, self.codes, self.skeleton)
     new_p = split_parts(new, self.codes, self.skeleton)
     w = np.zeros(T, np.float32); w[a:b] = 1.0                                          # splice weight per frame
-    for i in range(1, blend + 1):                                                      # fade back after the span
-        if b - 1 + i < T: w[b - 1 + i] = 1 - i / (blend + 1)
+    for i in range(1, blend + 1):
+        if a > 0 and a + i - 1 < b: w[a + i - 1] = min(w[a + i - 1], i / (blend + 1))  # fade in over the span's first frames
+        if b - 1 + i < T: w[b - 1 + i] = 1 - i / (blend + 1)                          # fade back after the span
     for p in parts: old_p[p] = old_p[p] * (1 - w[:, None]) + new_p[p] * w[:, None]
     spliced = merge_parts(old_p, self.codes, self.skeleton)
-    out = self.to_motion(spliced, T, dict(motion.conditions, edit=dict(frames=(a, b), parts=parts, text=text, seed=seed)))
+    out = self.to_motion(spliced, T, dict(motion.conditions, edit=dict(frames=(a, b), parts=parts, text=text, seed=seed,
+                                                            steps=sc.steps, guidance_until=sc.guidance_until, critic_until=sc.critic_until)))
     out.positions = align_xz(out.positions, motion.positions, frames=max(a, 8))          # back into the original's frame
     if clean_feet and "body" in parts: _clean_motion_feet(out)                        # a hands-only edit keeps the legs
     out.positions[:a] = motion.positions[:a]                                           # the untouched prefix, exactly
