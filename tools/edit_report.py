@@ -9,8 +9,9 @@ Without decoding flags the edits run the plain loop (`SampleConfig()`: 24 steps,
 For each seed a base motion is generated ("a person goes forward on foot at an ordinary pace", 8 s); then for every
 control prompt without audio (16 of the 18) frames 60-180 (seconds 2-6) of all parts are regenerated with that prompt
 as text, and every check that reads only those prompts is measured on frames 60-180 of the result. The seam value of
-an edit is the largest joint acceleration (m/s^2) within 4 frames of either end of the span (the end after the
-4-frame blend), next to the largest inside the span away from its ends."""
+an edit is the largest joint acceleration (m/s^2) over frames 56-63 (the start of the span and the first frames of its
+fade-in) and 180-187 (the 4-frame fade-out after it, and 4 more), next to the largest inside the span away from its
+ends (frames 70-170). The windows stay put when `--blend` changes the fade."""
 from __future__ import annotations
 import argparse, json, statistics, sys, time
 
@@ -31,6 +32,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=None, help="decoding steps of the edits; settings not given are SampleConfig()'s, the plain loop (default 24)")
     ap.add_argument("--guidance-until", type=float, default=None, help="default 1 (every step guided)")
     ap.add_argument("--critic-until", type=float, default=None, help="default 1 (every step critic-scored)")
+    ap.add_argument("--blend", type=int, default=None, help="frames to fade over at each end of the span (default: edit's own, 4)")
     ap.add_argument("--out", default=None, help="also write the JSON summary here")
     a = ap.parse_args(argv)
     import numpy as np
@@ -51,17 +53,17 @@ def main(argv=None) -> int:
             spans = {}
             for p in prompts:
                 t = time.perf_counter()
-                out = pipe.edit(base, frames=SPAN, text=p.text, seed=s, cfg=sc)
+                out = pipe.edit(base, frames=SPAN, text=p.text, seed=s, cfg=sc, **({} if a.blend is None else dict(blend=a.blend)))
                 t_edit.append(time.perf_counter() - t)
                 pos = out.positions
                 spans[p.key] = pos[lo:hi]
                 acc = max_accel(pos)                                                   # acc[i] is at frame i + 1
-                seams.append(float(max(acc[lo - 5:lo + 3].max(), acc[hi + 4 - 5:hi + 4 + 3].max())))
+                seams.append(float(max(acc[lo - 5:lo + 3].max(), acc[hi - 1:hi + 7].max())))   # frames lo-4..lo+3, hi..hi+7
                 inner.append(float(acc[lo + 10:hi - 10].max()))
             for r in measure_controls(spans, controls):
                 held += r["holds"]; total += 1
                 per_check.setdefault(f"{w}:{r['check']}", []).append(bool(r["holds"]))
-    res = dict(checkpoint=a.checkpoint or "bundled", steps=sc.steps, guidance_until=sc.guidance_until, critic_until=sc.critic_until,
+    res = dict(checkpoint=a.checkpoint or "bundled", blend=4 if a.blend is None else a.blend, steps=sc.steps, guidance_until=sc.guidance_until, critic_until=sc.critic_until,
                seeds=a.seeds, wording=a.wording, held=held, total=total,
                seam_accel_median=round(statistics.median(seams), 2), inner_accel_median=round(statistics.median(inner), 2),
                edit_s_median=round(statistics.median(t_edit), 3),
