@@ -332,6 +332,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                                'dms.evaluator.Reranked': ('evaluator.html#reranked', 'dms/evaluator.py'),
                                'dms.evaluator.Reranked.__call__': ('evaluator.html#reranked.__call__', 'dms/evaluator.py'),
                                'dms.evaluator.Reranked.__init__': ('evaluator.html#reranked.__init__', 'dms/evaluator.py'),
+                               'dms.evaluator.Reranked.decoding': ('evaluator.html#reranked.decoding', 'dms/evaluator.py'),
                                'dms.evaluator.SeqEncoder': ('evaluator.html#seqencoder', 'dms/evaluator.py'),
                                'dms.evaluator.SeqEncoder.__init__': ('evaluator.html#seqencoder.__init__', 'dms/evaluator.py'),
                                'dms.evaluator.SeqEncoder.forward': ('evaluator.html#seqencoder.forward', 'dms/evaluator.py'),

@@ -158,7 +158,7 @@ def cmd_generate(args):
     motion = pipe(text=args.text, audio=_audio_arg(args), seconds=args.seconds, timeline=timeline, part_text=part_text or None,
                   negative_text=args.negative_text, steps=args.steps, guidance=args.guidance, temperature=args.temperature,
                   seed=args.seed, use_critic=not args.no_critic, progress=not args.quiet, clean_feet=args.clean_feet,
-                  cfg=sample_config(getattr(pipe, "pipe", pipe).decoding, guidance_until=args.guidance_until,
+                  cfg=sample_config(pipe.decoding, guidance_until=args.guidance_until,
                                     critic_until=args.critic_until))   # the pipe's own decoding, with the flags given
     write_motion(motion, out, rig=args.rig)
     print(f"wrote {out} ({motion.positions.shape[0]} frames at {motion.fps:g} fps)")

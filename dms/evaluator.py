@@ -359,6 +359,11 @@ class Reranked:
         if not isinstance(n, int) or n < 1: raise ValueError(f"n must be an int >= 1, got {n!r}")
         self.pipe, self.retriever, self.n = pipe, retriever, n
 
+    @property
+    def decoding(self):
+        "The wrapped pipeline's own decoding (`DMS.decoding`), which every candidate uses unless told otherwise."
+        return self.pipe.decoding
+
     def __call__(self, text=None, seed: int = 0, **kw):
         if text is None or self.n == 1: return self.pipe(text=text, seed=seed, **kw)
         cands = [self.pipe(text=text, seed=seed * self.n + k, **kw) for k in range(self.n)]   # (n,) candidates

@@ -258,7 +258,7 @@ def evaluate_pipe(pipe, test_clips, evaluator, repeats: int = 20, steps: int | N
     table = evaluate(pipeline_generate_fn(pipe, steps, progress, **gen_kw), test_clips, evaluator, repeats=repeats,
                      name=name, seed=seed, progress=progress)
     from dms.sampling import sample_config                 # the decoding the pipe ran: its own, with what was given
-    dec = sample_config(gen_kw.get("cfg") or getattr(getattr(pipe, "pipe", pipe), "decoding", None), steps=steps,
+    dec = sample_config(gen_kw.get("cfg") or getattr(pipe, "decoding", None), steps=steps,
                         use_critic=gen_kw.get("use_critic"))
     table.notes.update(steps=dec.steps, guidance_until=dec.guidance_until, critic_until=dec.critic_until,
                        test_families=len({clip_family(c) for c in test_clips}),

@@ -19,7 +19,7 @@ from .vqvae import WholeBodyTokenizer
 from .global_motion import GlobalMotionPredictor, load_global
 from .generator import MotionGenerator, load_generator
 from .skeleton import PARTS, skeleton_for_joints
-from .sampling import SampleConfig, sample, sample_long, sample_timeline, Span
+from .sampling import SampleConfig, sample, sample_config, sample_long, sample_timeline, Span
 
 log = get_logger("pipeline")
 
@@ -269,7 +269,7 @@ def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, time
           use_critic: bool | None = None, sample_rate=None, top_k=None, top_p=None, progress: bool = False,
           clean_feet: bool = True, cfg: SampleConfig | None = None) -> Motion:
     "Generate a `Motion` from any mix of text, per-part text, audio and a timeline of spans (`clean_feet=False`: the raw decoded motion, feet uncleaned)."
-    from dms.sampling import iter_long, window_starts, TimelineText, sample_config
+    from dms.sampling import iter_long, window_starts, TimelineText
     from tqdm.auto import tqdm
     seconds = self._check_seconds(seconds, timeline)
     num_frames = int(round(seconds * self.fps)); n = math.ceil(num_frames / self.frames_per_token)
@@ -323,7 +323,6 @@ def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_tex
     on if the body is edited). The new motion fades in over the span's first `blend` frames and back out over the
     `blend` frames after it. Decoding: `cfg` (default: the pipeline's own, `self.decoding`), changed by the keywords given."""
     from dms.representation import split_parts, merge_parts
-    from dms.sampling import sample_config
     if not isinstance(motion, Motion): motion = Motion(check_array(motion, "motion", ndim=3))
     parts = self.streams if parts is None else (parts,) if isinstance(parts, str) else tuple(parts)   # None: every stream
     bad = [p for p in parts if p not in self.streams]
@@ -347,9 +346,7 @@ def edit(self: DMS, motion: Motion, frames=None, text=None, parts=None, part_tex
     kw = dict(text=None if ctx is None else ctx[0], text_mask=None if ctx is None else ctx[1], audio=aud, cfg=sc, seed=seed,
               known=tokens, known_mask=keep, batch_size=1)
     if n <= self.generator.cfg.window: new_tokens = sample(self.generator, n, **kw)
-    else:
-        from dms.sampling import sample_long
-        new_tokens = sample_long(self.generator, n, overlap=min(self.overlap, self.generator.cfg.window - 1), motion_fps=self.fps, **kw)
+    else: new_tokens = sample_long(self.generator, n, overlap=min(self.overlap, self.generator.cfg.window - 1), motion_fps=self.fps, **kw)
     new = self.decode_features(new_tokens)[:T]
     old_p = split_parts(feats, self.codes, self.skeleton)
     new_p = split_parts(new, self.codes, self.skeleton)

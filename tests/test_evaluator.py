@@ -117,6 +117,8 @@ def test_reranked_returns_the_candidate_the_retriever_prefers(te):
     assert got is made[10 + int(np.argmax(scores))] and got.conditions["rerank"] == 5
     np.testing.assert_allclose(got.conditions["rerank_scores"], scores, atol=1e-6)
     with pytest.raises(ValueError, match="motions is empty"): E.text_motion_scores(ret, "x", [])
+    pipe.decoding = "the wrapped pipe's own"
+    assert E.Reranked(pipe, ret, n=5).decoding == "the wrapped pipe's own"       # delegated, for dms generate
 
 
 def test_retriever_is_trained_on_another_subset(te):

@@ -38,9 +38,9 @@ def main(argv=None) -> int:
     import numpy as np
     from dms.pipeline import DMS
     from dms.controls import PROMPTS, BLIND_PROMPTS, CONTROLS, measure_controls
-    from dms.sampling import sample_config, SampleConfig
+    from dms.sampling import sample_config
     pipe = DMS.from_pretrained(a.checkpoint)
-    sc = sample_config(SampleConfig(), steps=a.steps, guidance_until=a.guidance_until, critic_until=a.critic_until)
+    sc = sample_config(steps=a.steps, guidance_until=a.guidance_until, critic_until=a.critic_until)
     wordings = dict(suite=PROMPTS, blind=BLIND_PROMPTS)
     held, total, seams, inner, t_edit, per_check = 0, 0, [], [], [], {}
     lo, hi = SPAN
