@@ -13,12 +13,12 @@ import torch.nn.functional as F
 from einops import rearrange
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinusoid, FeedForward, CrossAttention,
                            GENERATOR_PRESETS, PRESET_ALIASES)
-from .sampling import sample
+from .sampling import sample, noise_generator
 
 # %% auto #0
 __all__ = ['CLOCKS', 'PROMPTS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops', 'matmul_gflops',
-           'bench_sampling', 'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform', 'current_rss_mb',
-           'bench_stream', 'bench_representation', 'main']
+           'device_name', 'bench_sampling', 'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform',
+           'current_rss_mb', 'bench_stream', 'bench_representation', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -53,23 +53,23 @@ class ARBaseline(nn.Module):
 @torch.inference_mode()
 def ar_sample(model: ARBaseline, num_tokens: int, text, text_mask, temperature: float = 0.4, seed: int = 0,
               stats: dict | None = None):
-    "Autoregressive decoding of `num_tokens * k` tokens, one per step; returns `(b, num_tokens, k)`."
+    "Autoregressive decoding of `num_tokens * k` tokens, one per step, on the model's device; returns `(b, num_tokens, k)`."
     cfg, K = model.cfg, model.cfg.num_streams
     b, L = text.shape[0], num_tokens * K
-    gen = torch.Generator().manual_seed(seed)
-    dt = model.head.weight.dtype                                            # float32, or a bfloat16 copy
-    ctx = text.to(dt)
-    kvs = [blk.cross.project_kv(ctx, text_mask) for blk in model.blocks]
+    dev, dt = model.head.weight.device, model.head.weight.dtype            # float32, or a bfloat16 copy
+    gen = noise_generator(seed, dev)                                        # the masked sampler's random source
+    ctx = text.to(dev, dt)
+    kvs = [blk.cross.project_kv(ctx, text_mask.to(dev)) for blk in model.blocks]
     caches = [dict() for _ in model.blocks]
-    pe = sinusoid(L, cfg.dim, dtype=dt)                                     # (L, d)
-    prev = torch.full((b,), cfg.num_codes, dtype=torch.long)                # start token of stream 0
-    out = torch.empty(b, L, dtype=torch.long)
+    pe = sinusoid(L, cfg.dim, device=dev, dtype=dt)                         # (L, d)
+    prev = torch.full((b,), cfg.num_codes, dtype=torch.long, device=dev)    # start token of stream 0
+    out = torch.empty(b, L, dtype=torch.long, device=dev)
     for i in range(L):
         stream = i % K
         x = (model.emb(prev + stream * (cfg.num_codes + 1)) + pe[i])[:, None]   # (b, 1, d)
         for blk, kv, cache in zip(model.blocks, kvs, caches): x = blk(x, cache, kv)
         logits = model.head(model.norm(x[:, 0])).float()                     # (b, c)
-        u = torch.rand(logits.shape, generator=gen).clamp(1e-10, 1.0)
+        u = torch.rand(logits.shape, generator=gen, device=gen.device).clamp(1e-10, 1.0)
         prev = (logits / temperature - torch.log(-torch.log(u))).argmax(-1)  # Gumbel-max sample
         out[:, i] = prev
     if stats is not None: stats["evals"] = stats.get("evals", 0) + L
@@ -95,59 +95,102 @@ def count_flops():
 # %% ../nbs/07a_bench.ipynb #cf0b8b13
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}   # cpu: this process's CPU time (shared machines)
 
-def _median_ms(fn, repeats: int, clock: str = "wall") -> float:
+def _sync(device="cpu"):
+    "Wait for the work queued on `device` (a GPU runs asynchronously; the CPU has nothing queued)."
+    if torch.device(device).type == "cuda": torch.cuda.synchronize(device)
+
+def _median_ms(fn, repeats: int, clock: str = "wall", device="cpu") -> float:
     tick, times = CLOCKS[clock], []
     for _ in range(repeats):
-        t0 = tick(); fn(); times.append((tick() - t0) * 1e3)
+        t0 = tick(); fn(); _sync(device); times.append((tick() - t0) * 1e3)
     return statistics.median(times)
 
-def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32, clock: str = "wall") -> float:
-    "GFLOP/s of `(m, k) @ (k, n)` (median of `repeats` runs after a warm-up)."
-    a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
+def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32, clock: str = "wall", device="cpu") -> float:
+    "GFLOP/s of `(m, k) @ (k, n)` on `device` (median of `repeats` runs after a warm-up)."
+    a, b = torch.randn(m, k, dtype=dtype, device=device), torch.randn(k, n, dtype=dtype, device=device)
     torch.matmul(a, b)
-    return 2 * m * k * n / (_median_ms(lambda: torch.matmul(a, b), repeats, clock) * 1e-3) / 1e9
+    return 2 * m * k * n / (_median_ms(lambda: torch.matmul(a, b), repeats, clock, device) * 1e-3) / 1e9
 
 # %% ../nbs/07a_bench.ipynb #d8f19930
+def _bench_device(device: str, clock: str) -> torch.device:
+    "The benchmark's device, checked: it must exist in this torch build, and the 'cpu' clock times only the CPU."
+    try: dev = torch.device(device)
+    except RuntimeError: raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r}: this torch build sees no CUDA device (torch.cuda.is_available() is False); "
+                         "use device 'cpu'")
+    if dev.type not in ("cpu", "cuda"): raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
+    if dev.type != "cpu" and clock == "cpu":
+        raise ValueError(f"clock 'cpu' counts this process's CPU time, not the GPU's; use clock 'wall' with device {device!r}")
+    return dev
+
+def device_name(device="cpu") -> str:
+    "What the benchmark ran on: the GPU's name, or the CPU's model and torch's CPU capability (AVX2, AVX512, ...)."
+    dev = torch.device(device)
+    if dev.type == "cuda": return torch.cuda.get_device_name(dev)
+    model = ""
+    try: model = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
+    except (OSError, StopIteration): pass
+    return f"{model or 'CPU'} ({torch.backends.cpu.get_cpu_capability()})"
+
 def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24, repeats: int = 3,
                    guidance: float = 6.0, use_critic: bool = True, bf16: bool = False, window: int = 0,
                    text_len: int = 16, seed: int = 0, ar: bool = True, clock: str = "wall", compile: bool = False,
-                   guidance_until: float = 1.0, critic_until: float = 1.0) -> dict:
-    "Time the masked sampler and the AR baseline (`clock` 'wall' or 'cpu'); returns the JSON-able result dict."
+                   guidance_until: float = 1.0, critic_until: float = 1.0, device: str = "cpu", batch: int = 1) -> dict:
+    "Time the masked sampler and the AR baseline for `batch` samples on `device` (`clock` 'wall' or 'cpu'); returns the JSON-able result dict."
     from dms.sampling import sample_long
     if clock not in CLOCKS: raise ValueError(f"clock must be one of {list(CLOCKS)}, got {clock!r}")
+    if isinstance(batch, bool) or int(batch) != batch or batch < 1: raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
+    dev, batch, repeats = _bench_device(device, clock), int(batch), int(repeats)
     torch.manual_seed(seed)
     cfg = generator_config(config)
-    model = MotionGenerator(cfg).eval()
+    model = MotionGenerator(cfg).eval().to(dev)
     if bf16: model = model.to(torch.bfloat16)   # a bfloat16 copy: faster than autocast, which re-casts weights per op
     n = max(1, math.ceil(seconds * 30 / cfg.downsample))
-    text, mask = torch.randn(1, text_len, cfg.text_dim), torch.ones(1, text_len, dtype=torch.bool)
-    audio = torch.randn(1, n * cfg.downsample, cfg.audio_dim)
+    text, mask = torch.randn(batch, text_len, cfg.text_dim), torch.ones(batch, text_len, dtype=torch.bool)
+    audio = torch.randn(batch, n * cfg.downsample, cfg.audio_dim)
+    text, mask, audio = text.to(dev), mask.to(dev), audio.to(dev)       # made on the CPU: the same inputs on every device
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=guidance, use_critic=use_critic, seed=seed,
               compile=compile, guidance_until=guidance_until, critic_until=critic_until)
     run = (lambda st=None: sample_long(model, n, window=window, stats=st, **kw)) if window else \
           (lambda st=None: sample(model, n, stats=st, **kw))
-    st, t0 = {}, CLOCKS[clock](); run(st)                                # warm-up (and compiling), counts evaluations
+    st, t0 = {}, CLOCKS[clock](); run(st); _sync(dev)                    # warm-up (and compiling), counts evaluations
     first_ms = (CLOCKS[clock]() - t0) * 1e3
-    mlm_ms = _median_ms(run, repeats, clock)
     with count_flops() as fl:                                            # FLOPs of the eager passes (the same work)
         (sample_long(model, n, window=window, **{**kw, 'compile': False}) if window else sample(model, n, **{**kw, 'compile': False}))
-    res = dict(config=config, seconds=seconds, steps=steps, mlm_ms=round(mlm_ms, 2), mlm_evals=st["evals"])
+    # Each timed sample is followed by a burst of the reference matmul (the FF layer's shape over the guided batch),
+    # so each efficiency ratio compares two measurements taken under the same load; the median ratio is reported.
+    rows = (2 if guidance else 1) * batch * n * cfg.num_streams
+    mdt = torch.bfloat16 if bf16 else torch.float32
+    a, bm = torch.randn(rows, cfg.dim, dtype=mdt, device=dev), torch.randn(cfg.dim, cfg.ff_mult * cfg.dim, dtype=mdt, device=dev)
+    torch.matmul(a, bm); _sync(dev)
+    burst = max(5, math.ceil(25 / max(_median_ms(lambda: torch.matmul(a, bm), 3, clock, dev), 1e-3)))   # >= 25 ms of them
+    times, rates = [], []
+    for _ in range(repeats):
+        times.append(_median_ms(run, 1, clock, dev))
+        rates.append(2 * a.shape[0] * a.shape[1] * bm.shape[1] / (_median_ms(lambda: torch.matmul(a, bm), burst, clock, dev) * 1e-3) / 1e9)
+    mlm_ms = statistics.median(times)
+    effs = sorted(fl["flops"] / (t * 1e-3) / 1e9 / r for t, r in zip(times, rates))
+    res = dict(config=config, seconds=seconds, steps=steps, batch=batch, mlm_ms=round(mlm_ms, 2),
+               per_sample_ms=round(mlm_ms / batch, 3), mlm_evals=st["evals"])
     if ar:
-        base = ARBaseline(cfg).eval(); ast = {}                          # float32 (its steps are memory-bound)
-        ar_sample(base, n, text, mask, stats=ast)
-        ar_ms = _median_ms(lambda: ar_sample(base, n, text, mask), max(1, repeats), clock)
-        res.update(ar_ms=round(ar_ms, 2), ar_evals=ast["evals"], ar_over_mlm=round(ar_ms / mlm_ms, 2))
+        base = ARBaseline(cfg).eval().to(dev); ast = {}                  # float32 (its steps are memory-bound)
+        ar_sample(base, n, text, mask, stats=ast); _sync(dev)
+        ar_ms = _median_ms(lambda: ar_sample(base, n, text, mask), repeats, clock, dev)
+        res.update(ar_ms=round(ar_ms, 2), ar_per_sample_ms=round(ar_ms / batch, 3), ar_evals=ast["evals"],
+                   ar_over_mlm=round(ar_ms / mlm_ms, 2))
         if bf16:                                                         # the baseline in bfloat16 too, for fairness
             base = base.to(torch.bfloat16); ar_sample(base, n, text, mask)
-            res.update(ar_bf16_ms=round(_median_ms(lambda: ar_sample(base, n, text, mask), max(1, repeats), clock), 2))
+            res.update(ar_bf16_ms=round(_median_ms(lambda: ar_sample(base, n, text, mask), repeats, clock, dev), 2))
     else: res.update(ar_ms=None, ar_evals=n * cfg.num_streams)
-    rows = 2 * n * cfg.num_streams if guidance else n * cfg.num_streams
-    mm = matmul_gflops(rows, cfg.dim, cfg.ff_mult * cfg.dim, dtype=torch.bfloat16 if bf16 else torch.float32, clock=clock)
-    gf = fl["flops"] / (mlm_ms * 1e-3) / 1e9
-    res.update(mlm_gflops=round(gf, 2), matmul_gflops=round(mm, 2), efficiency=round(gf / mm, 2),
-               params=model.num_params(), threads=torch.get_num_threads(), bf16=bf16, window=window or None,
-               clock=clock, load_avg=round(os.getloadavg()[0], 2), compile=compile, first_ms=round(first_ms, 1),
-               guidance_until=guidance_until, critic_until=critic_until)
+    mm = statistics.median(rates)
+    res.update(mlm_gflops=round(fl["flops"] / (mlm_ms * 1e-3) / 1e9, 2), matmul_gflops=round(mm, 2),
+               efficiency=round(statistics.median(effs), 2), efficiency_range=[round(effs[0], 2), round(effs[-1], 2)],
+               mlm_ms_range=[round(min(times), 2), round(max(times), 2)], matmul_gflops_range=[round(min(rates), 1), round(max(rates), 1)],
+               params=model.num_params(), device=str(dev), device_name=device_name(dev), threads=torch.get_num_threads(),
+               bf16=bf16, window=window or None, clock=clock, load_avg=round(os.getloadavg()[0], 2), compile=compile,
+               first_ms=round(first_ms, 1), guidance_until=guidance_until, critic_until=critic_until)
     return res
 
 # %% ../nbs/07a_bench.ipynb #2eef9183
@@ -240,8 +283,9 @@ def _add_sampling(sub):
     p = sub.add_parser("sampling", help="masked sampler vs autoregressive KV-cached baseline (ms, evals, GFLOP/s)",
                        description="Time one sample of --seconds of motion with --steps masked decoding steps "
                        "(CFG + token critic) against an autoregressive KV-cached transformer of the same size. "
-                       "Prints one JSON line last: config, seconds, steps, mlm_ms, mlm_evals, ar_ms, ar_evals, "
-                       "mlm_gflops, matmul_gflops.")
+                       "Prints one JSON line last: config, seconds, steps, batch, mlm_ms, per_sample_ms, mlm_evals, "
+                       "ar_ms, ar_evals, mlm_gflops, matmul_gflops, efficiency (the median over the timed runs of the "
+                       "sampler's GFLOP/s over a reference matmul timed right after each run), device.")
     p.add_argument("--config", default="tiny", choices=[*GENERATOR_PRESETS, *PRESET_ALIASES], help="generator preset")
     p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (7.5 tokens/s)")
     p.add_argument("--steps", type=int, default=24, help="masked decoding steps")
@@ -260,9 +304,14 @@ def _add_sampling(sub):
                    help="guide only the first fraction of the steps (SampleConfig.guidance_until; default 1: all)")
     p.add_argument("--critic-until", type=float, default=1.0,
                    help="re-mask by the critic only in the first fraction of the steps (SampleConfig.critic_until)")
+    p.add_argument("--device", default="cpu",
+                   help="where to run: cpu, cuda or cuda:N (the AR baseline and the reference matmul run there too)")
+    p.add_argument("--batch", type=int, default=1,
+                   help="samples decoded together (per_sample_ms in the JSON is mlm_ms / batch)")
     p.set_defaults(func=lambda a: bench_sampling(a.config, a.seconds, a.steps, a.repeats, a.guidance, not a.no_critic,
                                                  a.bf16, a.window, ar=not a.no_ar, clock=a.clock, compile=a.compile,
-                                                 guidance_until=a.guidance_until, critic_until=a.critic_until))
+                                                 guidance_until=a.guidance_until, critic_until=a.critic_until,
+                                                 device=a.device, batch=a.batch))
 
 def _pipeline_options(p):
     "Options shared by the benchmarks that run a whole pipeline (longform, stream)."

@@ -140,6 +140,21 @@ def _audio_arg(args):
     if not Path(args.audio).exists(): raise FileNotFoundError(f"--audio {args.audio!r}: no such file")
     return args.audio
 
+def _audio_share(value: str):
+    "`--audio-share`: a number >= 0, or 'joint' (text and audio guided together, as one condition)."
+    if value == "joint": return value
+    try: share = float(value)
+    except ValueError: raise argparse.ArgumentTypeError(f"expected a number >= 0 or 'joint', got {value!r}") from None
+    if not share >= 0 or share == float("inf"): raise argparse.ArgumentTypeError(f"expected a number >= 0 or 'joint', got {value!r}")
+    return share
+
+def _decoding_flags(decoding, args):
+    "The pipeline's own decoding with the flags given on the command line (those left out keep its values)."
+    from dms.sampling import sample_config
+    cfg = sample_config(decoding, guidance_until=args.guidance_until, critic_until=args.critic_until)
+    share = getattr(args, "audio_share", None)
+    return cfg if share is None else cfg.replace(audio_share=None if share == "joint" else share)
+
 def cmd_generate(args):
     "Text and/or audio (or a timeline) -> one motion file."
     from dms.sampling import sample_config
@@ -158,8 +173,7 @@ def cmd_generate(args):
     motion = pipe(text=args.text, audio=_audio_arg(args), seconds=args.seconds, timeline=timeline, part_text=part_text or None,
                   negative_text=args.negative_text, steps=args.steps, guidance=args.guidance, temperature=args.temperature,
                   seed=args.seed, use_critic=not args.no_critic, progress=not args.quiet, clean_feet=args.clean_feet,
-                  cfg=sample_config(pipe.decoding, guidance_until=args.guidance_until,
-                                    critic_until=args.critic_until))   # the pipe's own decoding, with the flags given
+                  cfg=_decoding_flags(pipe.decoding, args))   # the pipe's own decoding, with the flags given
     write_motion(motion, out, rig=args.rig)
     print(f"wrote {out} ({motion.positions.shape[0]} frames at {motion.fps:g} fps)")
 
@@ -272,7 +286,9 @@ def cmd_stream(args):
     timeline = read_timeline(args.timeline) if args.timeline else None
     out = Path(args.out); out.mkdir(parents=True, exist_ok=True)
     pieces = _pipeline(args).stream(chunks, sr, text=args.text, timeline=timeline, lookahead=args.lookahead, steps=args.steps,
-                                    guidance=args.guidance, temperature=args.temperature, seed=args.seed)
+                                    guidance=args.guidance, temperature=args.temperature, seed=args.seed,
+                                    guidance_until=args.guidance_until, critic_until=args.critic_until,
+                                    audio_share=None if args.audio_share in (None, "joint") else args.audio_share)
     for i, piece in enumerate(pieces):
         path = write_motion(piece, out / f"piece_{i:05d}.npy")
         start = piece.conditions["start_frame"]
@@ -296,6 +312,14 @@ def _add_stream(sub):
                    help="seconds of audio heard past the motion made (default 1)")
     s.add_argument("--chunk", type=float, default=1.0,
                    help="seconds of audio read per chunk (default 1)")
+    s.add_argument("--guidance-until", type=float, default=1.0, metavar="F",
+                   help="guide only the first fraction F of the steps (default 1: every step)")
+    s.add_argument("--critic-until", type=float, default=1.0, metavar="F",
+                   help="re-mask by the critic only in the first fraction F of the steps, by confidence after (default 1)")
+    s.add_argument("--audio-share", type=_audio_share, default=None, metavar="F|joint",
+                   help="guide by the text and by the audio each alone, the audio's direction weighted F of the text's "
+                        "(compositional guidance: follows --text with music playing, loses some of a dance's tempo), "
+                        "or 'joint' (default: the two together)")
     # a stream commits only 7-8 new tokens per window: 8 steps keep p50 latency under 150 ms (10c_stream)
     _sampling(s, steps=8); _common(s); s.set_defaults(func=cmd_stream)
 
@@ -362,6 +386,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="guide only the first fraction F of the steps (default: the pipeline's; bundled 0.5)")
     g.add_argument("--critic-until", type=float, default=None, metavar="F",
                    help="re-mask by the critic only in the first fraction F of the steps, by confidence after (default: the pipeline's)")
+    g.add_argument("--audio-share", type=_audio_share, default=None, metavar="F|joint",
+                   help="with text and audio: guide by the text and by the audio each alone, the audio's direction weighted F of "
+                        "the text's (compositional guidance), or 'joint' to guide by the two together (default: the pipeline's)")
     _sampling(g); _common(g); g.set_defaults(func=cmd_generate)
 
     _add_train(sub); _add_prepare(sub); _add_stream(sub)

@@ -296,7 +296,7 @@ def __call__(self: DMS, text=None, audio=None, seconds: float | None = 8.0, time
     conditions = dict(text=text, part_text=part_text, negative_text=negative_text, audio=str(audio) if isinstance(audio, (str, Path)) else (None if audio is None else "array"),
                       timeline=[asdict(s) for s in spans] if spans else None, seconds=seconds, steps=sc.steps, guidance=sc.guidance,
                       temperature=sc.temperature, seed=seed, use_critic=sc.use_critic, guidance_until=sc.guidance_until,
-                      critic_until=sc.critic_until, tokens=tokens[0].cpu().numpy().tolist())
+                      critic_until=sc.critic_until, audio_share=sc.audio_share, tokens=tokens[0].cpu().numpy().tolist())
     motion = self.to_motion(self.decode_features(tokens), num_frames, conditions)
     return _clean_motion_feet(motion) if clean_feet else motion
 

@@ -16,14 +16,18 @@ from .skeleton import PARTS
 from .generator import MotionGenerator, Context, gumbel_sample, unpack_text
 
 # %% auto #0
-__all__ = ['cfg_logits', 'filter_logits', 'SampleConfig', 'sample_config', 'compiled_trunk', 'native_bf16', 'bf16_copy', 'sample',
-           'window_starts', 'slice_audio', 'sample_window', 'iter_long', 'sample_long', 'Span', 'TimelineText',
-           'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
+__all__ = ['cfg_logits', 'compose_logits', 'filter_logits', 'noise_generator', 'SampleConfig', 'sample_config', 'compiled_trunk',
+           'native_bf16', 'bf16_copy', 'sample', 'window_starts', 'slice_audio', 'sample_window', 'iter_long',
+           'sample_long', 'Span', 'TimelineText', 'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
 
 # %% ../nbs/07_sampling.ipynb #8c00f1f4
 def cfg_logits(cond, uncond, scale: float):
     "Classifier-free guidance on logits: `(1 + scale) * cond - scale * uncond` (paper, Inference)."
     return (1 + scale) * cond - scale * uncond
+
+def compose_logits(text, audio, uncond, weight: float, audio_share: float):
+    "Compositional guidance (Liu et al. 2022): `uncond + weight * ((text - uncond) + audio_share * (audio - uncond))`."
+    return uncond + weight * ((text - uncond) + audio_share * (audio - uncond))
 
 def filter_logits(logits, top_k: int | None = None, top_p: float | None = None):
     "Set logits outside the top-k and/or the top-p nucleus to -inf-like (the most likely code always survives)."
@@ -44,9 +48,16 @@ def _eval_mode(model):
     try: yield
     finally: model.train(was)
 
+def noise_generator(seed: int, device=None) -> torch.Generator:
+    "The sampler's random source, seeded with `seed`: on the CPU by default, on `device` where that has generators."
+    device = torch.device(device or "cpu")
+    if device.type == "cpu": return torch.Generator().manual_seed(int(seed))
+    try: return torch.Generator(device=device).manual_seed(int(seed))
+    except RuntimeError: return torch.Generator().manual_seed(int(seed))   # a device without its own generator
+
 def _gumbel(shape, gen):
-    "Standard Gumbel noise of `shape` from generator `gen` (CPU), computed in place (one buffer, no temporaries)."
-    return torch.rand(shape, generator=gen).clamp_(1e-10, 1.0).log_().neg_().clamp_(min=1e-10).log_().neg_()
+    "Standard Gumbel noise of `shape` from generator `gen`, on its device, computed in place (one buffer, no temporaries)."
+    return torch.rand(shape, generator=gen, device=gen.device).clamp_(1e-10, 1.0).log_().neg_().clamp_(min=1e-10).log_().neg_()
 
 def _sample_codes(logits, temperature: float, gen):
     "`gumbel_sample`'s codes for `logits (..., c)` (same noise, same tokens), with the noise made in place."
@@ -96,6 +107,7 @@ class SampleConfig:
     compile: bool = False        # run the passes through torch.compile (a minute of compiling, then faster passes)
     guidance_until: float = 1.0  # guide in the first fraction of the steps; after it, the conditional pass alone (half the batch)
     critic_until: float = 1.0    # re-mask by the critic in the first fraction of the steps; after it, by confidence (no critic pass)
+    audio_share: float | None = None  # with text and audio: guide by each alone, the audio's direction this share of the text's (None: jointly)
 
     def __post_init__(self):
         if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
@@ -111,6 +123,9 @@ class SampleConfig:
         if self.temperature < 0: raise ValueError(f"temperature must be >= 0, got {self.temperature}")
         if self.top_k is not None and int(self.top_k) < 1: raise ValueError(f"top_k must be >= 1 or None, got {self.top_k}")
         if self.top_p is not None and not 0 < self.top_p <= 1: raise ValueError(f"top_p must be in (0, 1] or None, got {self.top_p}")
+        a = self.audio_share
+        if a is not None and (not isinstance(a, (int, float)) or isinstance(a, bool) or not math.isfinite(a) or a < 0):
+            raise ValueError(f"audio_share must be a finite number >= 0 or None, got {a!r}")
         object.__setattr__(self, "steps", int(self.steps))
 
     def replace(self, **settings) -> "SampleConfig":
@@ -184,14 +199,19 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
     b = _batch_size(batch_size, text, audio, known)
     known, known_mask = _known(known, known_mask, b, n, K, dev)
     if known is not None: _check_codes(known, known_mask, model.cfg.codebook_sizes)
-    gen = torch.Generator().manual_seed(int(seed))
+    gen = noise_generator(seed, dev)   # on an accelerator the noise is drawn there (other tokens than the CPU gives)
     net = bf16_copy(model) if sc.bf16 else model
     trunk = compiled_trunk() if sc.compile else None
     amp = torch.autocast(dev.type, dtype=torch.bfloat16) if sc.autocast else nullcontext()
     with _eval_mode(net), amp:
-        ctx_c = net.condition(n, b, text, text_mask, audio)
+        compose = sc.audio_share is not None and text is not None and audio is not None
+        if compose:  # text alone (null audio), audio alone (null text), neither: one batch of three for every pass
+            ctx = Context.cat([net.condition(n, b, text, text_mask, audio, drop_audio=True),
+                               net.condition(n, b, text, text_mask, audio, drop_text=True),
+                               net.condition(n, b, negative_text, negative_text_mask, None)])
+        ctx_c = None if compose else net.condition(n, b, text, text_mask, audio)
         use_cfg = sc.guidance != 0 and (text is not None or audio is not None or negative_text is not None)
-        if use_cfg:  # unconditional branch: null text (or the negative prompt) and null audio, batched with ctx_c
+        if use_cfg and not compose:  # unconditional branch: null text (or the negative prompt) and null audio, batched with ctx_c
             ctx = Context.cat([ctx_c, net.condition(n, b, negative_text, negative_text_mask, None)])
         x = torch.full((b, n, K), mask_id, dtype=torch.long, device=dev)                     # (b, n, k)
         if known is not None: x = torch.where(known_mask, known, x)
@@ -202,7 +222,10 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
             r = (s + 1) / steps
             n_next = torch.floor(n_free * math.cos(math.pi / 2 * r)).long() if s < steps - 1 else torch.zeros_like(n_free)
             # 1. predict every masked token (cond + uncond in one forward)
-            if use_cfg and s < n_guided:
+            if compose:  # guided steps weigh both directions by 1 + s, later steps by 1 (a product of the two experts)
+                lg = net.infer(torch.cat([x, x, x]), ctx, "logits", trunk).float().chunk(3); evals += 1
+                lg = compose_logits(*lg, 1 + sc.guidance if s < n_guided else 1.0, sc.audio_share)
+            elif use_cfg and s < n_guided:
                 lg = net.infer(torch.cat([x, x]), ctx, "logits", trunk); evals += 1
                 lg = cfg_logits(*lg.float().chunk(2), sc.guidance)
             else:
@@ -214,7 +237,10 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
             x_hat = torch.where(is_mask, _sample_codes(lg, temp, gen), x)
             if int(n_next.sum()) == 0 or s == steps - 1: x = x_hat; break
             # 3. score: critic on the filled grid, or confidence of the new samples
-            if s < n_critic:
+            if s < n_critic and compose:   # the critic's scores composed the same way
+                st, sa, su = net.infer(torch.cat([x_hat, x_hat, x_hat]), ctx, "critic", trunk).float().chunk(3); evals += 1
+                score = st + sc.audio_share * (sa - su)
+            elif s < n_critic:
                 score = net.infer(x_hat, ctx_c, "critic", trunk).float(); evals += 1          # (b, n, k)
             else:
                 logp = lg.log_softmax(-1).gather(-1, x_hat[..., None])[..., 0]

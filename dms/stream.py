@@ -183,14 +183,16 @@ def _stream_piece(self: DMS, state: dict, tokens, clock: StageClock, n_frames: i
 @patch
 def stream(self: DMS, chunks, sample_rate: int, text=None, timeline=None, lookahead: float = 1.0, step: float = 1.0,
            steps: int = 8, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
-           context: float = 1.5, decode_context: int = 16, decode_lag: int = 2, timings: list | None = None):
+           context: float = 1.5, decode_context: int = 16, decode_lag: int = 2, timings: list | None = None,
+           guidance_until: float = 1.0, critic_until: float = 1.0, audio_share: float | None = None):
     "Yield consecutive `Motion` pieces as mono audio `chunks` arrive: each `step` s of audio gives the next `step` s of motion, once `lookahead` s more are in."
     if text is not None and timeline: raise ValueError("stream takes text or timeline, not both")
     if decode_lag < 0: raise ValueError(f"decode_lag must be >= 0 tokens, got {decode_lag}")
     if timeline: cond = dict(conditions=TimelineText(timeline_spans(timeline), self._encode_texts))
     else: cond = dict(zip(("text", "text_mask"), self._text_context(text) or (None, None)))   # encoded once
     toks = TokenStream(self.generator, step_s=step, lookahead_s=0.0, seed=seed, fps=self.fps, steps=steps,
-                       guidance=guidance, temperature=temperature, use_critic=use_critic, **cond)
+                       guidance=guidance, temperature=temperature, use_critic=use_critic, guidance_until=guidance_until,
+                       critic_until=critic_until, audio_share=audio_share, **cond)
     audio = FeatureStream(self.audio_features, sample_rate, context, lookahead)     # the look-ahead is in the features
     state = dict(tokens=torch.zeros(1, 0, self.generator.cfg.num_streams, dtype=torch.long, device=self.device), t0=0,
                  shown=0, root=RootStitch(self.codes), context=max(1, int(decode_context)), lag=int(decode_lag))
@@ -242,7 +244,8 @@ def _rss_mb() -> float | None:
 
 # %% ../nbs/10c_stream.ipynb #2993adcf
 def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 8, chunk_s: float = 1.0,
-                 lookahead: float = 1.0, threads: int = 1, realtime: bool = False, out=None, seed: int = 0) -> dict:
+                 lookahead: float = 1.0, threads: int = 1, realtime: bool = False, out=None, seed: int = 0,
+                 guidance_until: float = 1.0, critic_until: float = 1.0, audio_share: float | None = None) -> dict:
     "Latency per chunk of `DMS.stream` on `seconds` of `synth_beat_track`: the bundled pipeline, its generator swapped for an untrained `generator` preset ('bundled': keep it)."
     from dms.audio import synth_beat_track
     from dms.generator import generator_config
@@ -257,9 +260,11 @@ def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 8
     wave = synth_beat_track(seconds=seconds, sample_rate=sr)
     pipe.audio_features(wave[:2 * sr], sr)   # warm up: the first feature call in a process builds the mel and CQT filter banks
     for piece in pipe.stream(feed(wave, sr, chunk_s, realtime), sr, text="a person dances to the beat", steps=steps,
-                             lookahead=lookahead, seed=seed, timings=rows):
+                             lookahead=lookahead, seed=seed, timings=rows, guidance_until=guidance_until,
+                             critic_until=critic_until, audio_share=audio_share):
         rss.append((rows[-1]["audio_s"], _rss_mb()))
-    res = dict(generator=generator, seconds=seconds, steps=steps, chunk_s=chunk_s, lookahead=lookahead, threads=threads,
+    res = dict(generator=generator, seconds=seconds, steps=steps, guidance_until=guidance_until, critic_until=critic_until,
+               audio_share=audio_share, chunk_s=chunk_s, lookahead=lookahead, threads=threads,
                realtime=realtime, summary=latency_summary(rows), rss_mb=rss, rows=rows)
     if out is not None:
         with open(out, "w") as f: json.dump(res, f)

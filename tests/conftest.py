@@ -10,3 +10,16 @@ def ckpt(tmp_path_factory):
     d = tmp_path_factory.mktemp("tiny_pipeline")
     tiny_random_pipeline(text_encoder=default_text_encoder()).save_pretrained(d)
     return d
+
+
+@pytest.fixture
+def tool():
+    "`tool(name)`: the script tools/NAME.py imported as a module (the tools are not part of the package)."
+    import importlib.util
+    from pathlib import Path
+    def load(name: str):
+        path = Path(__file__).resolve().parents[1] / "tools" / f"{name}.py"
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
+        return mod
+    return load

@@ -33,6 +33,22 @@ def test_generate_modes(ckpt, beat_wav, tmp_path, mode):
     pos = np.load(out)
     assert pos.shape == (45, 52, 3) and pos.dtype == np.float32 and np.isfinite(pos).all()
 
+def test_generate_audio_share_composes_text_and_audio(ckpt, beat_wav, tmp_path):
+    "--audio-share F guides by the text and the audio each alone (other motion than joint guidance); 'joint' is the default."
+    outs = {}
+    for share in (None, "joint", "0.15"):
+        out = tmp_path / f"m_{share}.npy"
+        extra = [] if share is None else ["--audio-share", share]
+        assert run("generate", "--text", "a person waves", "--audio", beat_wav, "--seconds", 1.5, "--steps", 2,
+                   "--checkpoint", ckpt, "--quiet", "--out", out, *extra) == 0
+        outs[share] = np.load(out)
+    assert np.array_equal(outs[None], outs["joint"]) and not np.array_equal(outs[None], outs["0.15"])
+
+@pytest.mark.parametrize("value", ["-1", "inf", "loud"])
+def test_audio_share_flag_refuses_bad_values(value, capsys):
+    with pytest.raises(SystemExit) as e: main(["generate", "--text", "walks", "--audio-share", value, "--out", "x.npy"])
+    assert e.value.code == 2 and "expected a number >= 0 or 'joint'" in capsys.readouterr().err
+
 def test_generate_timeline_is_seeded(ckpt, tmp_path):
     tl = tmp_path / "tl.json"
     tl.write_text(json.dumps([{"start": 0, "end": 2, "text": "walks"}, {"start": 2, "end": 3, "text": "waves", "parts": ["right_hand"]}]))

@@ -1,17 +1,10 @@
 "tools/edit_report.py: the edit checks and seams of a pipeline, per decoding setting."
-import importlib.util, json
-from pathlib import Path
+import json
 
-def _tool():
-    path = Path(__file__).resolve().parents[1] / "tools" / "edit_report.py"
-    spec = importlib.util.spec_from_file_location("edit_report", path)
-    mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
-    return mod
-
-def test_edit_report_measures_every_audio_free_check(ckpt, tmp_path, capsys):
+def test_edit_report_measures_every_audio_free_check(ckpt, tmp_path, capsys, tool):
     from dms.controls import CONTROLS, PROMPTS
     out = tmp_path / "r.json"
-    assert _tool().main([str(ckpt), "--seeds", "0", "--wording", "suite", "--steps", "2", "--guidance-until", "0.5",
+    assert tool("edit_report").main([str(ckpt), "--seeds", "0", "--wording", "suite", "--steps", "2", "--guidance-until", "0.5",
                          "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert res == json.loads(capsys.readouterr().out)                              # printed and written alike

@@ -121,13 +121,14 @@ def local_pipe():
     return pipe
 
 
-def test_pipeline_stream_tokens_equal_offline(local_pipe):
-    "With features that look only +-1/60 s around a frame, DMS.stream's tokens equal offline long-form sampling."
+@pytest.mark.parametrize("schedule", [dict(steps=2), dict(steps=4, guidance_until=0.5, critic_until=0.5)])
+def test_pipeline_stream_tokens_equal_offline(local_pipe, schedule):
+    "With features that look only +-1/60 s around a frame, DMS.stream's tokens equal offline long-form sampling (any schedule)."
     sr, pipe = 15360, local_pipe
     wave = np.random.default_rng(3).normal(0, 0.3, int(7.3 * sr)).astype(np.float32)
     rng = np.random.default_rng(4)
     cuts = np.unique(np.r_[0, rng.integers(1, len(wave), 12), len(wave)])
-    kw = dict(steps=2, seed=7, guidance=2.0, temperature=0.5)
+    kw = dict(seed=7, guidance=2.0, temperature=0.5, **schedule)
     pieces = list(pipe.stream((wave[a:b] for a, b in zip(cuts, cuts[1:])), sr, text="a person dances", lookahead=0.5, **kw))
     got = torch.tensor([t for p in pieces for t in p.conditions["tokens"]])[None]
     feats = torch.as_tensor(_FrameSpectrum()(wave, sr))[None]                      # the whole track at once

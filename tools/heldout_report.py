@@ -51,6 +51,8 @@ def main(argv=None) -> int:
                     help="guide only the first fraction of the decoding steps (SampleConfig.guidance_until; default: the pipeline's)")
     ap.add_argument("--critic-until", type=float, default=None,
                     help="re-mask by the critic only in the first fraction of the steps, by confidence after (default: the pipeline's)")
+    ap.add_argument("--audio-share", type=float, default=None,
+                    help="with text and audio, guide by each alone (SampleConfig.audio_share, compositional guidance; default: the pipeline's)")
     ap.add_argument("--rerank", type=int, default=1, help="best of N candidates by the retriever (dms.evaluator.Reranked; default 1: off)")
     ap.add_argument("--retriever", default=None, help="retriever folder for --rerank (default: CHECKPOINT/retriever)")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
@@ -69,10 +71,10 @@ def main(argv=None) -> int:
     from dms.sampling import sample_config
     torch.set_num_threads(1)
     decoding = sample_config(pipeline_decoding(a.checkpoint), steps=a.steps, guidance_until=a.guidance_until,
-                             critic_until=a.critic_until)                  # the pipeline's own, with the flags given
+                             critic_until=a.critic_until, audio_share=a.audio_share)   # the pipeline's own, with the flags given
     a.steps = decoding.steps
     schedule = "".join(f", {name.replace('_', ' ')} {getattr(decoding, name):g}" for name in ("guidance_until", "critic_until")
-                       if getattr(decoding, name) < 1)
+                       if getattr(decoding, name) < 1) + (f", audio share {decoding.audio_share:g}" if decoding.audio_share is not None else "")
     ck, t0, out = Path(a.checkpoint), time.time(), []
     test = load_dataset(a.data, "test")
     feats = [motion_features(c.positions, "gpvc") for c in test]
