@@ -361,7 +361,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--text",
                    help="what the whole body should do, e.g. 'a person waves the left hand'")
     g.add_argument("--audio", metavar="FILE",
-                   help="music or speech (wav/flac/ogg, any rate, mono or stereo) that the motion follows")
+                   help="music or speech (wav/flac/ogg, any rate, mono or stereo) that the motion follows (with --text too, "
+                        "the bundled model mostly dances to the music whatever the text says: add --audio-share 0.15 to follow the text)")
     g.add_argument("--seconds", type=float, default=8.0,
                    help="length of the motion in seconds (default 8)")
     g.add_argument("--timeline", metavar="FILE.json",
