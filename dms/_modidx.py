@@ -481,6 +481,8 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                                                                                        'dms/generator_training.py'),
                                         'dms.generator_training.generator_step': ( 'generator_training.html#generator_step',
                                                                                    'dms/generator_training.py'),
+                                        'dms.generator_training.lend_music_to_text': ( 'generator_training.html#lend_music_to_text',
+                                                                                       'dms/generator_training.py'),
                                         'dms.generator_training.plot_generator_metrics': ( 'generator_training.html#plot_generator_metrics',
                                                                                            'dms/generator_training.py'),
                                         'dms.generator_training.token_batches': ( 'generator_training.html#token_batches',

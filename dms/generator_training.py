@@ -14,13 +14,13 @@ from .core import get_logger, module_device, atomic_write
 from .audio import fit_audio_stats
 from .windows import WindowDataset, window_starts   # the one window dataset: token windows too
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, mlm_loss, cosine_mask, gumbel_sample,
-                           binary_auc, save_generator)
+                           binary_auc, save_generator, load_generator)
 
 log = get_logger("generator_training")
 
 # %% auto #0
-__all__ = ['log', 'TokenClips', 'TokenWindows', 'collate_tokens', 'generator_step', 'evaluate_generator', 'token_windows',
-           'token_batches', 'train_generator', 'plot_generator_metrics']
+__all__ = ['log', 'TokenClips', 'TokenWindows', 'collate_tokens', 'generator_step', 'lend_music_to_text', 'evaluate_generator',
+           'token_windows', 'token_batches', 'train_generator', 'plot_generator_metrics']
 
 # %% ../nbs/06a_generator_training.ipynb #bc55f627
 class TokenClips:
@@ -99,6 +99,23 @@ def generator_step(model: MotionGenerator, batch: dict) -> dict:
     return mlm_loss(model, batch["tokens"], batch["pad_mask"], text=batch.get("text"), text_mask=batch.get("text_mask"),
                     audio=batch.get("audio"), audio_mask=batch.get("audio_mask"), drop_text=~batch["has_text"], drop_audio=~batch["has_audio"])
 
+# %% ../nbs/06a_generator_training.ipynb #d2fdcc11
+def lend_music_to_text(batch: dict, p: float, seed: int = 0) -> dict:
+    "`batch` (a `collate_tokens` dict) with, in place, each item that has text but no audio given a random audio batch-mate's music with probability `p`."
+    if not 0 <= p <= 1: raise ValueError(f"lend_music must be a probability in [0, 1], got {p!r}")
+    has = batch["has_audio"]
+    if p == 0 or not bool(has.any()) or "text" not in batch: return batch
+    g = torch.Generator().manual_seed(int(seed) * 1_000_003 + int(batch["tokens"].sum()))   # the batch's own seed
+    src = torch.nonzero(has).flatten()
+    take = batch["has_text"] & ~has & (torch.rand(len(has), generator=g) < p)
+    ds = batch["audio"].shape[1] // batch["tokens"].shape[1]                                # audio frames per token
+    for i in torch.nonzero(take).flatten().tolist():
+        j = int(src[torch.randint(len(src), (1,), generator=g)])
+        batch["audio"][i] = batch["audio"][j]
+        batch["audio_mask"][i] = batch["audio_mask"][j] & batch["pad_mask"][i].repeat_interleave(ds)   # not past i's end
+        batch["has_audio"][i] = True
+    return batch
+
 # %% ../nbs/06a_generator_training.ipynb #c5e3806b
 @torch.no_grad()
 def evaluate_generator(model: MotionGenerator, dataset, batch_size: int = 32, seed: int = 0) -> dict:
@@ -169,8 +186,8 @@ def token_batches(dataset: WindowDataset, batch_size: int, pad_id: int, downsamp
 def train_generator(token_dataset: WindowDataset, config="tiny", out_dir=None, steps: int = 2000, seed: int = 0,
                     eval_dataset: WindowDataset | None = None, batch_size: int = 32, lr: float = 3e-4,
                     warmup: int | None = None, eval_every: int = 0, log_every: int = 10, ckpt_dir=None,
-                    device=None, progress: bool = True, **overrides) -> "TrainResult":
-    "Train a generator on `token_dataset`; -> `TrainResult` (model, history, metrics: final train/held-out evaluation)."
+                    device=None, progress: bool = True, lend_music: float = 0.0, init_from=None, **overrides) -> "TrainResult":
+    "Train a generator on `token_dataset` (`lend_music`: the probability of `lend_music_to_text`; `init_from`: a saved generator folder to fine-tune); -> `TrainResult`."
     from dms.train import TrainConfig, TrainResult, fit
     if not (isinstance(token_dataset, WindowDataset) and token_dataset.unit == "tokens"):
         raise ValueError(f"token_dataset must be a WindowDataset of token windows (see `token_windows`), got {token_dataset!r}")
@@ -178,14 +195,21 @@ def train_generator(token_dataset: WindowDataset, config="tiny", out_dir=None, s
                                       "audio_dim": token_dataset.audio_dim, **overrides})
     torch.manual_seed(seed)
     model = MotionGenerator(cfg).to(device or "cpu")
+    if not 0 <= lend_music <= 1: raise ValueError(f"lend_music must be a probability in [0, 1], got {lend_music!r}")
+    if init_from is not None:   # a fine-tune: the saved weights, a fresh schedule
+        start = load_generator(init_from)
+        if start.cfg != cfg: raise ValueError(f"init_from {init_from}: its config {start.cfg} is not this run's {cfg}")
+        model.load_state_dict(start.state_dict())
     stats = token_dataset.audio_stats()   # audio is standardized with the training audio's statistics, saved with the model
     if stats is not None: model.set_audio_stats(*stats)
     tcfg = TrainConfig(lr=lr, warmup=warmup if warmup is not None else min(200, steps // 10), steps=steps,
                        batch_size=batch_size, seed=seed, eval_every=eval_every, log_every=log_every, ckpt_every=0)
     def batches(epoch): return token_batches(token_dataset, batch_size, cfg.pad_id, cfg.downsample, seed, epoch)
     eval_fn = None if eval_dataset is None else (lambda m: {f"heldout_{k}": v for k, v in evaluate_generator(m, eval_dataset).items()})
-    history = fit(model, generator_step, batches, tcfg, eval_fn=eval_fn, ckpt_dir=ckpt_dir, progress=progress)
-    metrics = dict(config=asdict(cfg), steps=steps, history=list(history),
+    step = generator_step if not lend_music else (lambda m, b: generator_step(m, lend_music_to_text(b, lend_music, seed)))
+    history = fit(model, step, batches, tcfg, eval_fn=eval_fn, ckpt_dir=ckpt_dir, progress=progress)
+    metrics = dict(config=asdict(cfg), steps=steps, lend_music=lend_music, init_from=None if init_from is None else str(init_from),
+                   history=list(history),
                    train=evaluate_generator(model, token_dataset),
                    heldout=None if eval_dataset is None else evaluate_generator(model, eval_dataset))
     if out_dir is not None:
