@@ -69,6 +69,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                            'dms.bench._add_shards': ('bench.html#_add_shards', 'dms/bench.py'),
                            'dms.bench._add_stream': ('bench.html#_add_stream', 'dms/bench.py'),
                            'dms.bench._bench_device': ('bench.html#_bench_device', 'dms/bench.py'),
+                           'dms.bench._matmul_rate': ('bench.html#_matmul_rate', 'dms/bench.py'),
                            'dms.bench._median_ms': ('bench.html#_median_ms', 'dms/bench.py'),
                            'dms.bench._pipeline_options': ('bench.html#_pipeline_options', 'dms/bench.py'),
                            'dms.bench._sync': ('bench.html#_sync', 'dms/bench.py'),

@@ -105,11 +105,15 @@ def _median_ms(fn, repeats: int, clock: str = "wall", device="cpu") -> float:
         t0 = tick(); fn(); _sync(device); times.append((tick() - t0) * 1e3)
     return statistics.median(times)
 
+def _matmul_rate(a, b, repeats: int, clock: str = "wall", device="cpu") -> float:
+    "GFLOP/s of `a @ b` (median of `repeats` runs)."
+    return 2 * a.shape[0] * a.shape[1] * b.shape[1] / (_median_ms(lambda: torch.matmul(a, b), repeats, clock, device) * 1e-3) / 1e9
+
 def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32, clock: str = "wall", device="cpu") -> float:
     "GFLOP/s of `(m, k) @ (k, n)` on `device` (median of `repeats` runs after a warm-up)."
     a, b = torch.randn(m, k, dtype=dtype, device=device), torch.randn(k, n, dtype=dtype, device=device)
     torch.matmul(a, b)
-    return 2 * m * k * n / (_median_ms(lambda: torch.matmul(a, b), repeats, clock, device) * 1e-3) / 1e9
+    return _matmul_rate(a, b, repeats, clock, device)
 
 # %% ../nbs/07a_bench.ipynb #d8f19930
 def _bench_device(device: str, clock: str) -> torch.device:
@@ -169,7 +173,7 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     times, rates = [], []
     for _ in range(repeats):
         times.append(_median_ms(run, 1, clock, dev))
-        rates.append(2 * a.shape[0] * a.shape[1] * bm.shape[1] / (_median_ms(lambda: torch.matmul(a, bm), burst, clock, dev) * 1e-3) / 1e9)
+        rates.append(_matmul_rate(a, bm, burst, clock, dev))
     mlm_ms = statistics.median(times)
     effs = sorted(fl["flops"] / (t * 1e-3) / 1e9 / r for t, r in zip(times, rates))
     res = dict(config=config, seconds=seconds, steps=steps, batch=batch, mlm_ms=round(mlm_ms, 2),
