@@ -448,6 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
 _TRAIN_EPILOG = """\
 recipes (--config): a recipe gives every part a preset, model overrides and training settings.
   bundled        the recipe of the bundled small default (dms/configs/bundled.toml; tools/train_default.sh runs it)
+  bundled_music  its second stage: the generator fine-tuned with music lent to text clips (give --set init_from=...)
   paper          the paper's recipe (dms/configs/paper.toml): batch 400 tokenizer / 200 generator, 120-frame
                  windows, warm-up, cosine decay, 110k steps (for GPUs)
   tiny, small, large          that model preset for every part (presets: tiny, small, paper, large), default settings

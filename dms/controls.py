@@ -4,7 +4,8 @@
 
 # %% ../nbs/08d_controls.ipynb #948730c3
 from __future__ import annotations
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Callable
 import numpy as np
 from .core import check_array
@@ -13,7 +14,7 @@ from . import metrics as M
 
 # %% auto #0
 __all__ = ['PROMPTS', 'BLIND_PROMPTS', 'CONTROLS', 'heading', 'heading_change', 'root_speed', 'pelvis_rise', 'pelvis_drop',
-           'stillness', 'hand_raise', 'hand_travel', 'hand_span', 'tempo_error', 'Prompt', 'Control',
+           'stillness', 'hand_raise', 'hand_travel', 'hand_span', 'tempo_error', 'Prompt', 'with_music', 'Control',
            'measure_controls', 'reference_motions', 'ControlTable', 'generate_controls', 'run_controls']
 
 # %% ../nbs/08d_controls.ipynb #91c2972b
@@ -135,6 +136,13 @@ BLIND_PROMPTS = (
     Prompt("still", "the person doesn't move and just stands there"),
     Prompt("dance_90", "a person dances energetically to the song", bpm=90.0),
     Prompt("dance_130", "a person dances energetically to the song", bpm=130.0))
+
+# %% ../nbs/08d_controls.ipynb #8f0873db
+def with_music(prompts=PROMPTS, bpm: float = 120.0) -> tuple:
+    "`prompts` with a `bpm` beat track under each prompt that has no audio (its own track kept): text and music together."
+    if not (isinstance(bpm, (int, float)) and math.isfinite(bpm) and 30 <= bpm <= 300):
+        raise ValueError(f"bpm must be a tempo between 30 and 300 beats per minute, got {bpm!r}")
+    return tuple(p if p.bpm is not None else replace(p, bpm=float(bpm)) for p in prompts)
 
 # %% ../nbs/08d_controls.ipynb #b97b2370
 @dataclass(frozen=True)

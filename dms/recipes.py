@@ -559,6 +559,8 @@ def model_card(folder=None) -> str:
         stamp = meta.get("parts", {}).get(part)
         if stamp: lines += ["",
                             f"preset `{stamp.get('preset')}`, data `{stamp.get('data')}`" + (f", model {stamp['model']}" if stamp.get('model') else "") + f", train {stamp.get('train')}"]
+        if stamp and stamp.get("base"):   # a fine-tune: what it started from (tools/train_default.sh writes this)
+            b = stamp["base"]; lines += ["", f"fine-tuned from: preset `{b.get('preset')}`, data `{b.get('data')}`, train {b.get('train')}"]
         flat = {**m, **{f"{k}_{k2}": v2 for k, v in m.items() if isinstance(v, dict) and k != "config"
                         for k2, v2 in v.items()}}                  # the generator nests train/heldout scores
         scalars = {k: v for k, v in flat.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}

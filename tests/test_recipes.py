@@ -35,6 +35,16 @@ def test_bundled_recipe_is_the_only_description():
     assert set(raw) >= set(TRAINABLE)                                               # every part, in the one file
     recipe = load_recipe("bundled")
     for p in TRAINABLE: assert recipe.part(p).train == raw[p]["train"] and recipe.part(p).preset == raw[p]["preset"]
+    assert "dms train generator --config bundled_music" in sh                       # stage 2: the fine-tune with music lent
+
+
+def test_bundled_generator_is_the_music_stage_of_its_recipe():
+    "The shipped generator was trained by dms/configs/bundled_music.toml as written (only its starting weights given apart)."
+    stamp = json.loads((Path(recipes.__file__).parent / "pretrained" / "generator" / "recipe.json").read_text())
+    music = load_recipe("bundled_music").part("generator")
+    assert {k: v for k, v in stamp["train"].items() if k != "init_from"} == music.train
+    assert (stamp["preset"], stamp["model"], stamp["data"]) == (music.preset, music.model, music.data)
+    assert music.train["lend_music"] > 0 and "init_from" in stamp["train"]
 
 
 @pytest.mark.parametrize("sets, message", [

@@ -57,9 +57,10 @@ def main(argv=None) -> int:
     ap.add_argument("--retriever", default=None, help="retriever folder for --rerank (default: CHECKPOINT/retriever)")
     ap.add_argument("--out", default=None, help="also write the report (Markdown)")
     ap.add_argument("--sections", nargs="+", default=["tokenizer", "global", "skating", "controls", "blind", "evaluate"],
-                    choices=["tokenizer", "global", "skating", "controls", "blind", "validation", "evaluate"],
+                    choices=["tokenizer", "global", "skating", "controls", "blind", "validation", "music", "blind_music", "evaluate"],
                     help="which sections to make (default all but validation; 'blind' is the suite's second wording, "
-                         "dms.controls.BLIND_PROMPTS, 'validation' the wording decoding settings are picked on, tools/guidance_sweep.py)")
+                         "dms.controls.BLIND_PROMPTS, 'validation' the wording decoding settings are picked on, tools/guidance_sweep.py; "
+                         "'music' and 'blind_music' the two wordings with a 120 BPM track under every prompt, dms.controls.with_music)")
     a = ap.parse_args(argv)
     import torch
     from dms.recipes import load_dataset, evaluate_pipeline
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
     from dms.tokenizer_training import load_tokenizer, reconstruction_metrics
     from dms.global_motion import load_global, trajectory_metrics
     from dms.pipeline import DMS, pipeline_decoding
-    from dms.controls import run_controls, PROMPTS, BLIND_PROMPTS
+    from dms.controls import run_controls, with_music, PROMPTS, BLIND_PROMPTS
     from dms.sampling import sample_config
     torch.set_num_threads(1)
     decoding = sample_config(pipeline_decoding(a.checkpoint), steps=a.steps, guidance_until=a.guidance_until,
@@ -96,8 +97,9 @@ def main(argv=None) -> int:
     if "skating" in a.sections:
         out.append(skating_section(test, feats, tok, load_global(ck / "global")))
     print("\n".join(out), flush=True)
-    suites = [(k, t) for k, t in (("controls", ""), ("blind", ", blind wording"), ("validation", ", validation wording"))
-              if k in a.sections]
+    suites = [(k, t) for k, t in (("controls", ""), ("blind", ", blind wording"), ("validation", ", validation wording"),
+                                  ("music", ", with music (120 BPM under every prompt)"),
+                                  ("blind_music", ", blind wording with music (120 BPM under every prompt)")) if k in a.sections]
     if suites:
         from dms.evaluator import rerank_with
         pipe = rerank_with(DMS.from_pretrained(ck), a.rerank, a.retriever or ck / "retriever")    # loaded once for all suites
@@ -105,7 +107,8 @@ def main(argv=None) -> int:
         if key == "validation":
             from guidance_sweep import val_prompts                       # tools/guidance_sweep.py, beside this file
             prompts = val_prompts()
-        else: prompts = BLIND_PROMPTS if key == "blind" else PROMPTS
+        else: prompts = BLIND_PROMPTS if key.startswith("blind") else PROMPTS
+        if key.endswith("music"): prompts = with_music(prompts)
         ct = run_controls(pipe, seeds=tuple(a.seeds), steps=a.steps, prompts=prompts, use_critic=not a.no_critic, cfg=decoding)
         out.append(f"## Control suite{title}{schedule}: {ct.fraction:.0%} of checks hold ({sum(r['holds'] for r in ct.rows)} of "
                    f"{len(ct.rows)})\n\n" + ct.to_markdown() + "\n")
