@@ -312,16 +312,16 @@ def _add_stream(sub):
                    help="seconds of audio heard past the motion made (default 1)")
     s.add_argument("--chunk", type=float, default=1.0,
                    help="seconds of audio read per chunk (default 1)")
-    s.add_argument("--guidance-until", type=float, default=1.0, metavar="F",
-                   help="guide only the first fraction F of the steps (default 1: every step)")
-    s.add_argument("--critic-until", type=float, default=1.0, metavar="F",
-                   help="re-mask by the critic only in the first fraction F of the steps, by confidence after (default 1)")
+    s.add_argument("--guidance-until", type=float, default=0.5, metavar="F",
+                   help="guide only the first fraction F of the steps (default 0.5; 1: every step)")
+    s.add_argument("--critic-until", type=float, default=0.5, metavar="F",
+                   help="re-mask by the critic only in the first fraction F of the steps, by confidence after (default 0.5)")
     s.add_argument("--audio-share", type=_audio_share, default=None, metavar="F|joint",
                    help="guide by the text and by the audio each alone, the audio's direction weighted F of the text's "
                         "(compositional guidance: follows --text with music playing, loses some of a dance's tempo), "
                         "or 'joint' (default: the two together)")
-    # a stream commits only 7-8 new tokens per window: 8 steps keep p50 latency under 150 ms (10c_stream)
-    _sampling(s, steps=8); _common(s); s.set_defaults(func=cmd_stream)
+    # DMS.stream's defaults (10c_stream): 4 steps, guided and critic-scored in the first half, chosen by the checks
+    _sampling(s, steps=4); _common(s); s.set_defaults(func=cmd_stream)
 
 # %% ../nbs/10a_cli.ipynb #d80ae553
 def _common(p, checkpoint=True, seed: int | None = 0, device: bool = True):

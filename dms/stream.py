@@ -182,9 +182,9 @@ def _stream_piece(self: DMS, state: dict, tokens, clock: StageClock, n_frames: i
 
 @patch
 def stream(self: DMS, chunks, sample_rate: int, text=None, timeline=None, lookahead: float = 1.0, step: float = 1.0,
-           steps: int = 8, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
+           steps: int = 4, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
            context: float = 1.5, decode_context: int = 16, decode_lag: int = 2, timings: list | None = None,
-           guidance_until: float = 1.0, critic_until: float = 1.0, audio_share: float | None = None):
+           guidance_until: float = 0.5, critic_until: float = 0.5, audio_share: float | None = None):
     "Yield consecutive `Motion` pieces as mono audio `chunks` arrive: each `step` s of audio gives the next `step` s of motion, once `lookahead` s more are in."
     if text is not None and timeline: raise ValueError("stream takes text or timeline, not both")
     if decode_lag < 0: raise ValueError(f"decode_lag must be >= 0 tokens, got {decode_lag}")
@@ -243,9 +243,9 @@ def _rss_mb() -> float | None:
     except (OSError, ValueError, IndexError): return None
 
 # %% ../nbs/10c_stream.ipynb #2993adcf
-def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 8, chunk_s: float = 1.0,
+def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 4, chunk_s: float = 1.0,
                  lookahead: float = 1.0, threads: int = 1, realtime: bool = False, out=None, seed: int = 0,
-                 guidance_until: float = 1.0, critic_until: float = 1.0, audio_share: float | None = None) -> dict:
+                 guidance_until: float = 0.5, critic_until: float = 0.5, audio_share: float | None = None) -> dict:
     "Latency per chunk of `DMS.stream` on `seconds` of `synth_beat_track`: the bundled pipeline, its generator swapped for an untrained `generator` preset ('bundled': keep it)."
     from dms.audio import synth_beat_track
     from dms.generator import generator_config

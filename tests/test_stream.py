@@ -121,7 +121,7 @@ def local_pipe():
     return pipe
 
 
-@pytest.mark.parametrize("schedule", [dict(steps=2), dict(steps=4, guidance_until=0.5, critic_until=0.5)])
+@pytest.mark.parametrize("schedule", [dict(steps=2, guidance_until=1.0, critic_until=1.0), dict(steps=4, guidance_until=0.5, critic_until=0.5)])
 def test_pipeline_stream_tokens_equal_offline(local_pipe, schedule):
     "With features that look only +-1/60 s around a frame, DMS.stream's tokens equal offline long-form sampling (any schedule)."
     sr, pipe = 15360, local_pipe
@@ -153,3 +153,17 @@ def test_pipeline_stream_memory_is_flat(local_pipe):
     # under 2 kB a chunk from minute 1 to 5 (torch's transformer fast path keeps ~200 B a call); keeping the features
     # (4 kB a second), the wave (60 kB a second) or the tokens of every window would exceed it
     assert max(used[2:]) - used[1] < 240 * 2000, used
+
+
+def test_stream_defaults_agree():
+    "`dms stream`, `DMS.stream` and the stream benchmark decode with the same defaults (chosen in 10c_stream by the checks)."
+    import inspect
+    import dms.stream  # noqa: F401  (adds DMS.stream)
+    from dms.pipeline import DMS
+    from dms.cli import build_parser
+    api = inspect.signature(DMS.stream).parameters
+    args = build_parser().parse_args(["stream", "--audio", "x.wav", "--out", "o"])
+    bench = inspect.signature(dms.stream.bench_stream).parameters
+    for name in ("steps", "guidance_until", "critic_until"):
+        assert getattr(args, name) == api[name].default == bench[name].default, name
+    assert (api["steps"].default, api["guidance_until"].default) == (4, 0.5)
