@@ -12,13 +12,13 @@ import torch.nn as nn
 import torch.nn.functional as F
 from einops import rearrange
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinusoid, FeedForward, CrossAttention,
-                           GENERATOR_PRESETS, PRESET_ALIASES)
-from .sampling import sample, noise_generator
+                           GENERATOR_PRESETS, PRESET_ALIASES, apply_linear)
+from .sampling import sample, noise_generator, SampleConfig, resolve_kernels, packed_copy
 
 # %% auto #0
 __all__ = ['CLOCKS', 'PROMPTS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops', 'matmul_gflops',
            'device_name', 'bench_sampling', 'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform',
-           'current_rss_mb', 'bench_stream', 'bench_representation', 'main']
+           'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -32,13 +32,15 @@ class CausalBlock(nn.Module):
 
     def forward(self, x, cache, kv):
         "x `(b, 1, d)` the newest token; cache: dict with 'k', 'v' `(b, h, L, e)` grown in place."
-        q, k, v = rearrange(self.qkv(self.n1(x)), "b L (three h e) -> three b h L e", three=3, h=self.heads)
+        q, k, v = rearrange(apply_linear(self.qkv, self.n1(x)), "b L (three h e) -> three b h L e", three=3, h=self.heads)
         cache["k"] = k if cache.get("k") is None else torch.cat([cache["k"], k], 2)
         cache["v"] = v if cache.get("v") is None else torch.cat([cache["v"], v], 2)
         y = F.scaled_dot_product_attention(q, cache["k"], cache["v"])   # the new token sees all earlier ones
-        x = x + self.out(rearrange(y, "b h L e -> b L (h e)"))
-        x = x + self.cross(self.n2(x), *kv)
-        return x + self.ff(self.n3(x))
+        x = x + apply_linear(self.out, rearrange(y, "b h L e -> b L (h e)"))
+        cr, (ck, cv, cm) = self.cross, kv                               # `CrossAttention.forward`, products through `apply_linear`
+        y = F.scaled_dot_product_attention(rearrange(apply_linear(cr.q, self.n2(x)), "b L (h e) -> b h L e", h=self.heads), ck, cv, attn_mask=cm)
+        x = x + apply_linear(cr.out, rearrange(y, "b h L e -> b L (h e)"))
+        return x + apply_linear(self.ff[3], F.gelu(apply_linear(self.ff[0], self.n3(x))))   # `apply_linear`: oneDNN's products in a `packed_copy`
 
 class ARBaseline(nn.Module):
     "Causal transformer over the flattened `(n * k)` token sequence, same width/depth as a `MotionGenerator`."
@@ -68,7 +70,7 @@ def ar_sample(model: ARBaseline, num_tokens: int, text, text_mask, temperature: 
         stream = i % K
         x = (model.emb(prev + stream * (cfg.num_codes + 1)) + pe[i])[:, None]   # (b, 1, d)
         for blk, kv, cache in zip(model.blocks, kvs, caches): x = blk(x, cache, kv)
-        logits = model.head(model.norm(x[:, 0])).float()                     # (b, c)
+        logits = apply_linear(model.head, model.norm(x[:, 0])).float()                     # (b, c)
         u = torch.rand(logits.shape, generator=gen, device=gen.device).clamp(1e-10, 1.0)
         prev = (logits / temperature - torch.log(-torch.log(u))).argmax(-1)  # Gumbel-max sample
         out[:, i] = prev
@@ -105,15 +107,22 @@ def _median_ms(fn, repeats: int, clock: str = "wall", device="cpu") -> float:
         t0 = tick(); fn(); _sync(device); times.append((tick() - t0) * 1e3)
     return statistics.median(times)
 
-def _matmul_rate(a, b, repeats: int, clock: str = "wall", device="cpu") -> float:
-    "GFLOP/s of `a @ b` (median of `repeats` runs)."
-    return 2 * a.shape[0] * a.shape[1] * b.shape[1] / (_median_ms(lambda: torch.matmul(a, b), repeats, clock, device) * 1e-3) / 1e9
+def _product(a, b, kernels: str = "aten"):
+    "`a @ b` as a callable, by torch's own products ('aten') or by oneDNN with `b` prepacked once ('onednn', as `packed_copy` does)."
+    if kernels == "aten": return lambda: torch.matmul(a, b)
+    packed = torch.ops.mkldnn._reorder_linear_weight(b.t().contiguous(), None)
+    return lambda: torch.ops.mkldnn._linear_pointwise(a, packed, None, "none", [], "")
 
-def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32, clock: str = "wall", device="cpu") -> float:
-    "GFLOP/s of `(m, k) @ (k, n)` on `device` (median of `repeats` runs after a warm-up)."
+def _matmul_rate(a, b, repeats: int, clock: str = "wall", device="cpu", kernels: str = "aten") -> float:
+    "GFLOP/s of `a @ b` (median of `repeats` runs) by `kernels`."
+    return 2 * a.shape[0] * a.shape[1] * b.shape[1] / (_median_ms(_product(a, b, kernels), repeats, clock, device) * 1e-3) / 1e9
+
+def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32, clock: str = "wall", device="cpu",
+                  kernels: str = "aten") -> float:
+    "GFLOP/s of `(m, k) @ (k, n)` on `device` by `kernels` ('aten' or 'onednn'; median of `repeats` runs after a warm-up)."
     a, b = torch.randn(m, k, dtype=dtype, device=device), torch.randn(k, n, dtype=dtype, device=device)
-    torch.matmul(a, b)
-    return _matmul_rate(a, b, repeats, clock, device)
+    _product(a, b, kernels)()
+    return _matmul_rate(a, b, repeats, clock, device, kernels)
 
 # %% ../nbs/07a_bench.ipynb #d8f19930
 def _bench_device(device: str, clock: str) -> torch.device:
@@ -140,8 +149,10 @@ def device_name(device="cpu") -> str:
 def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24, repeats: int = 3,
                    guidance: float = 6.0, use_critic: bool = True, bf16: bool = False, window: int = 0,
                    text_len: int = 16, seed: int = 0, ar: bool = True, clock: str = "wall", compile: bool = False,
-                   guidance_until: float = 1.0, critic_until: float = 1.0, device: str = "cpu", batch: int = 1) -> dict:
-    "Time the masked sampler and the AR baseline for `batch` samples on `device` (`clock` 'wall' or 'cpu'); returns the JSON-able result dict."
+                   guidance_until: float = 1.0, critic_until: float = 1.0, device: str = "cpu", batch: int = 1,
+                   kernels: str = "auto", ar_kernels: str = "aten") -> dict:
+    """Time the masked sampler and the AR baseline for `batch` samples on `device` (`clock` 'wall' or 'cpu'); returns the
+    JSON-able result dict. `kernels` and `ar_kernels`: who multiplies the matrices of each (`SampleConfig.kernels`)."""
     from dms.sampling import sample_long
     if clock not in CLOCKS: raise ValueError(f"clock must be one of {list(CLOCKS)}, got {clock!r}")
     if isinstance(batch, bool) or int(batch) != batch or batch < 1: raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
@@ -156,34 +167,38 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     audio = torch.randn(batch, n * cfg.downsample, cfg.audio_dim)
     text, mask, audio = text.to(dev), mask.to(dev), audio.to(dev)       # made on the CPU: the same inputs on every device
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=guidance, use_critic=use_critic, seed=seed,
-              compile=compile, guidance_until=guidance_until, critic_until=critic_until)
+              compile=compile, guidance_until=guidance_until, critic_until=critic_until, kernels=kernels)
+    used = resolve_kernels(SampleConfig(kernels=kernels, compile=compile), model)   # 'onednn' or 'aten': for both decoders
     run = (lambda st=None: sample_long(model, n, window=window, stats=st, **kw)) if window else \
           (lambda st=None: sample(model, n, stats=st, **kw))
     st, t0 = {}, CLOCKS[clock](); run(st); _sync(dev)                    # warm-up (and compiling), counts evaluations
     first_ms = (CLOCKS[clock]() - t0) * 1e3
+    eager = {**kw, 'compile': False, 'kernels': 'aten'}                  # the counter sees torch's own products only
     with count_flops() as fl:                                            # FLOPs of the eager passes (the same work)
-        (sample_long(model, n, window=window, **{**kw, 'compile': False}) if window else sample(model, n, **{**kw, 'compile': False}))
+        (sample_long(model, n, window=window, **eager) if window else sample(model, n, **eager))
     # Each timed sample is followed by a burst of the reference matmul (the FF layer's shape over the guided batch),
     # so each efficiency ratio compares two measurements taken under the same load; the median ratio is reported.
     rows = (2 if guidance else 1) * batch * n * cfg.num_streams
     mdt = torch.bfloat16 if bf16 else torch.float32
     a, bm = torch.randn(rows, cfg.dim, dtype=mdt, device=dev), torch.randn(cfg.dim, cfg.ff_mult * cfg.dim, dtype=mdt, device=dev)
-    torch.matmul(a, bm); _sync(dev)
-    burst = max(5, math.ceil(25 / max(_median_ms(lambda: torch.matmul(a, bm), 3, clock, dev), 1e-3)))   # >= 25 ms of them
+    product = _product(a, bm, used); product(); _sync(dev)              # by the sampler's own kernels
+    burst = max(5, math.ceil(25 / max(_median_ms(product, 3, clock, dev), 1e-3)))   # >= 25 ms of them
     times, rates = [], []
     for _ in range(repeats):
         times.append(_median_ms(run, 1, clock, dev))
-        rates.append(_matmul_rate(a, bm, burst, clock, dev))
+        rates.append(_matmul_rate(a, bm, burst, clock, dev, used))
     mlm_ms = statistics.median(times)
     effs = sorted(fl["flops"] / (t * 1e-3) / 1e9 / r for t, r in zip(times, rates))
     res = dict(config=config, seconds=seconds, steps=steps, batch=batch, mlm_ms=round(mlm_ms, 2),
                per_sample_ms=round(mlm_ms / batch, 3), mlm_evals=st["evals"])
     if ar:
         base = ARBaseline(cfg).eval().to(dev); ast = {}                  # float32 (its steps are memory-bound)
-        ar_sample(base, n, text, mask, stats=ast); _sync(dev)
-        ar_ms = _median_ms(lambda: ar_sample(base, n, text, mask), repeats, clock, dev)
+        ar_used = resolve_kernels(SampleConfig(kernels=ar_kernels), base)   # its one-row products: torch's own are fastest
+        net = packed_copy(base) if ar_used == "onednn" else base
+        ar_sample(net, n, text, mask, stats=ast); _sync(dev)
+        ar_ms = _median_ms(lambda: ar_sample(net, n, text, mask), repeats, clock, dev)
         res.update(ar_ms=round(ar_ms, 2), ar_per_sample_ms=round(ar_ms / batch, 3), ar_evals=ast["evals"],
-                   ar_over_mlm=round(ar_ms / mlm_ms, 2))
+                   ar_over_mlm=round(ar_ms / mlm_ms, 2), ar_kernels=ar_used)
         if bf16:                                                         # the baseline in bfloat16 too, for fairness
             base = base.to(torch.bfloat16); ar_sample(base, n, text, mask)
             res.update(ar_bf16_ms=round(_median_ms(lambda: ar_sample(base, n, text, mask), repeats, clock, dev), 2))
@@ -194,7 +209,7 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
                mlm_ms_range=[round(min(times), 2), round(max(times), 2)], matmul_gflops_range=[round(min(rates), 1), round(max(rates), 1)],
                params=model.num_params(), device=str(dev), device_name=device_name(dev), threads=torch.get_num_threads(),
                bf16=bf16, window=window or None, clock=clock, load_avg=round(os.getloadavg()[0], 2), compile=compile,
-               first_ms=round(first_ms, 1), guidance_until=guidance_until, critic_until=critic_until)
+               first_ms=round(first_ms, 1), guidance_until=guidance_until, critic_until=critic_until, kernels=used)
     return res
 
 # %% ../nbs/07a_bench.ipynb #2eef9183
@@ -283,6 +298,12 @@ def bench_stream(seconds: float = 180.0, chunk_s: float = 1.0, lookahead: float 
                 rss_mb_max=round(max(r for _, r in rss), 1), model="random tiny" if random_tiny else str(pretrained or "bundled"))
 
 # %% ../nbs/07a_bench.ipynb #c4f4c4c3
+def _generator_options(p, config: str, steps: int):
+    "Options of the benchmarks that decode with a random generator: its preset, the seconds of motion, the steps."
+    p.add_argument("--config", default=config, choices=[*GENERATOR_PRESETS, *PRESET_ALIASES], help="generator preset")
+    p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (7.5 tokens/s)")
+    p.add_argument("--steps", type=int, default=steps, help="masked decoding steps")
+
 def _add_sampling(sub):
     p = sub.add_parser("sampling", help="masked sampler vs autoregressive KV-cached baseline (ms, evals, GFLOP/s)",
                        description="Time one sample of --seconds of motion with --steps masked decoding steps "
@@ -290,9 +311,7 @@ def _add_sampling(sub):
                        "Prints one JSON line last: config, seconds, steps, batch, mlm_ms, per_sample_ms, mlm_evals, "
                        "ar_ms, ar_evals, mlm_gflops, matmul_gflops, efficiency (the median over the timed runs of the "
                        "sampler's GFLOP/s over a reference matmul timed right after each run), device.")
-    p.add_argument("--config", default="tiny", choices=[*GENERATOR_PRESETS, *PRESET_ALIASES], help="generator preset")
-    p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (7.5 tokens/s)")
-    p.add_argument("--steps", type=int, default=24, help="masked decoding steps")
+    _generator_options(p, config="tiny", steps=24)
     p.add_argument("--repeats", type=int, default=3, help="timed runs (the median is reported)")
     p.add_argument("--guidance", type=float, default=6.0, help="classifier-free guidance scale (0: off)")
     p.add_argument("--no-critic", action="store_true", help="confidence re-masking instead of the token critic")
@@ -312,10 +331,15 @@ def _add_sampling(sub):
                    help="where to run: cpu, cuda or cuda:N (the AR baseline and the reference matmul run there too)")
     p.add_argument("--batch", type=int, default=1,
                    help="samples decoded together (per_sample_ms in the JSON is mlm_ms / batch)")
+    p.add_argument("--kernels", default="auto", choices=["auto", "aten", "onednn"],
+                   help="who multiplies the matrices of the masked sampler's CPU passes and of the reference matmul "
+                        "(SampleConfig.kernels; auto: oneDNN with prepacked weights for float32 models >= 128 wide on x86)")
+    p.add_argument("--ar-kernels", default="aten", choices=["auto", "aten", "onednn"],
+                   help="the same for the autoregressive baseline (default aten: its one-row products are fastest so)")
     p.set_defaults(func=lambda a: bench_sampling(a.config, a.seconds, a.steps, a.repeats, a.guidance, not a.no_critic,
                                                  a.bf16, a.window, ar=not a.no_ar, clock=a.clock, compile=a.compile,
                                                  guidance_until=a.guidance_until, critic_until=a.critic_until,
-                                                 device=a.device, batch=a.batch))
+                                                 device=a.device, batch=a.batch, kernels=a.kernels, ar_kernels=a.ar_kernels))
 
 def _pipeline_options(p):
     "Options shared by the benchmarks that run a whole pipeline (longform, stream)."
@@ -381,7 +405,44 @@ def _add_shards(sub):
         return bench_shards(a.clips, root=a.root, n_batches=a.batches)
     p.set_defaults(func=run)
 
-BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards]   # append a function(subparsers) to add a benchmark
+def bench_kernels(config: str = "small", seconds: float = 10.0, steps: int = 12, until: float = 0.5, repeats: int = 5,
+                  text_len: int = 16, seed: int = 0) -> dict:
+    """The masked sampler with torch's own products and with oneDNN's prepacked ones (`SampleConfig.kernels`), alternating
+    in one process on random weights: the median ms of each, their ratio, and in how many runs the tokens were equal."""
+    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
+    if not torch.backends.mkldnn.is_available(): raise ValueError("this torch has no oneDNN (torch.backends.mkldnn.is_available() is False)")
+    torch.manual_seed(seed)
+    cfg = generator_config(config)
+    model = MotionGenerator(cfg).eval()
+    n = max(1, math.ceil(seconds * 30 / cfg.downsample))
+    text, mask = torch.randn(1, text_len, cfg.text_dim), torch.ones(1, text_len, dtype=torch.bool)
+    audio = torch.randn(1, n * cfg.downsample, cfg.audio_dim)
+    kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance_until=until, critic_until=until)
+    run = lambda kernels, s: sample(model, n, seed=s, kernels=kernels, **kw)
+    run("aten", seed); run("onednn", seed)                                   # warm-up (and packing)
+    times, same = {"aten": [], "onednn": []}, 0
+    for r in range(int(repeats)):
+        out = {}
+        for k in ("aten", "onednn") if r % 2 == 0 else ("onednn", "aten"):   # alternating: the host's drift hits both
+            t0 = time.perf_counter(); out[k] = run(k, seed + r); times[k].append((time.perf_counter() - t0) * 1e3)
+        same += int(torch.equal(out["aten"], out["onednn"]))
+    a, o = statistics.median(times["aten"]), statistics.median(times["onednn"])
+    return dict(bench="kernels", config=config, seconds=seconds, steps=steps, until=until, repeats=int(repeats),
+                aten_ms=round(a, 2), onednn_ms=round(o, 2), speedup=round(a / o, 3), same_tokens=same,
+                auto=resolve_kernels(SampleConfig(), model), threads=torch.get_num_threads(), device_name=device_name())
+
+def _add_kernels(sub):
+    p = sub.add_parser("kernels", help="torch's products against oneDNN's prepacked ones, alternating in one process",
+                       description="Decode --seconds of motion on a random --config generator with SampleConfig(kernels='aten') "
+                       "and kernels='onednn', alternating, --repeats times each. Prints one JSON line: the median ms of "
+                       "each, speedup (aten / onednn), same_tokens (runs whose tokens were equal) and what 'auto' picks.")
+    _generator_options(p, config="small", steps=12)
+    p.add_argument("--until", type=float, default=0.5, help="guidance and the critic in this first fraction of the steps")
+    p.add_argument("--repeats", type=int, default=5, help="timed runs of each")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.set_defaults(func=lambda a: bench_kernels(a.config, a.seconds, a.steps, a.until, a.repeats))
+
+BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards, _add_kernels]   # append a function(subparsers) to add a benchmark
 
 def main(argv=None) -> dict:
     "Entry point of `python -m dms.bench`."

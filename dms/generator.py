@@ -5,7 +5,7 @@ cross-attention and on audio by addition and FiLM, with a token-critic head shar
 
 # %% ../nbs/06_generator.ipynb #f1668106
 from __future__ import annotations
-import math, json
+import copy, math, json
 from dataclasses import dataclass, asdict, replace, fields, field
 from pathlib import Path
 import torch
@@ -18,7 +18,8 @@ from .core import check_tensor, get_logger, module_device
 # %% auto #0
 __all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'GeneratorConfig', 'generator_config', 'sinusoid', 'SelfAttention',
            'CrossAttention', 'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text', 'Context', 'MotionGenerator',
-           'infer_trunk', 'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator', 'load_generator']
+           'apply_linear', 'pack_linears', 'infer_trunk', 'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss',
+           'save_generator', 'load_generator']
 
 # %% ../nbs/06_generator.ipynb #0c8defb7
 from .skeleton import PARTS   # the token streams, in this order (k = 3; body-only HumanML3D: the first, k = 1)
@@ -417,12 +418,29 @@ def _pe(n: int, dim: int, device, dtype) -> torch.Tensor:
 
 def _ln(norm, x): return F.layer_norm(x, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
 
+def apply_linear(layer, x):
+    "`layer(x)` for an `nn.Linear` in inference: through its oneDNN-packed weight where `pack_linears` gave it one."
+    packed = layer.__dict__.get("packed")                    # a plain attribute: no nn.Module lookup per call
+    if packed is None: return F.linear(x, layer.weight, layer.bias)
+    y = torch.ops.mkldnn._linear_pointwise(x.reshape(-1, x.shape[-1]), packed, layer.bias, "none", [], "")
+    return y.view(*x.shape[:-1], y.shape[-1])
+
+def pack_linears(model: nn.Module) -> nn.Module:
+    """A copy of `model` for inference on the CPU whose `nn.Linear` layers also hold their weight prepacked for oneDNN
+    (`apply_linear` uses it). The copy shares the parameters; pack again after they change (`dms.sampling.packed_copy` does)."""
+    memo = {id(t): t for t in (*model.parameters(), *model.buffers())}
+    net = copy.deepcopy(model, memo).eval()
+    with torch.no_grad():
+        for mod in net.modules():
+            if isinstance(mod, nn.Linear): mod.packed = torch.ops.mkldnn._reorder_linear_weight(mod.weight.detach(), None)
+    return net
+
 def _mha(att, x, key_mask=None):
     "`SelfAttention.forward` in eval mode with views instead of einops patterns (same numbers)."
     B, L, d = x.shape
-    q, k, v = F.linear(x, att.qkv.weight).view(B, L, 3, att.heads, d // att.heads).permute(2, 0, 3, 1, 4)
+    q, k, v = apply_linear(att.qkv, x).view(B, L, 3, att.heads, d // att.heads).permute(2, 0, 3, 1, 4)
     y = F.scaled_dot_product_attention(q, k, v, attn_mask=key_mask)
-    return F.linear(y.permute(0, 2, 1, 3).reshape(B, L, d), att.out.weight, att.out.bias)
+    return apply_linear(att.out, y.permute(0, 2, 1, 3).reshape(B, L, d))
 
 def _block_infer(blk, x, kv, key_mask, film):
     "`Block.forward` in eval mode: FiLM terms given, `key_mask (b k, 1, 1, n)` or None (no padding)."
@@ -432,12 +450,12 @@ def _block_infer(blk, x, kv, key_mask, film):
         x = x.add_(_mha(blk.spatial, h).view(b, n, k, d).permute(0, 2, 1, 3))           # in place: the same sums
     x = x.add_(_mha(blk.temporal, _ln(blk.n2, x).reshape(b * k, n, d), key_mask).view(b, k, n, d))
     cr, (ck, cv, cm) = blk.cross, kv
-    q = F.linear(_ln(blk.n3, x).reshape(b * k, n, d), cr.q.weight).view(b * k, n, cr.heads, d // cr.heads).transpose(1, 2)
+    q = apply_linear(cr.q, _ln(blk.n3, x).reshape(b * k, n, d)).view(b * k, n, cr.heads, d // cr.heads).transpose(1, 2)
     y = F.scaled_dot_product_attention(q, ck.to(q.dtype), cv.to(q.dtype), attn_mask=cm)
-    x = x.add_(F.linear(y.transpose(1, 2).reshape(b * k, n, d), cr.out.weight, cr.out.bias).view(b, k, n, d))
+    x = x.add_(apply_linear(cr.out, y.transpose(1, 2).reshape(b * k, n, d)).view(b, k, n, d))
     if film is not None: x = x.mul_(film[0]).add_(film[1])                                  # film[0] is 1 + gamma
     ff1, ff2 = blk.ff[0], blk.ff[3]
-    return x.add_(F.linear(F.gelu(F.linear(_ln(blk.n4, x), ff1.weight, ff1.bias)), ff2.weight, ff2.bias))
+    return x.add_(apply_linear(ff2, F.gelu(apply_linear(ff1, _ln(blk.n4, x)))))
 
 def infer_trunk(model, tokens, kv, audio, films, pe, key_mask, head: str, mask_codes: bool):
     "The pass of `infer` on prepared inputs (no Python-side data-dependent branches: `torch.compile` takes it whole)."

@@ -13,12 +13,13 @@ import torch.nn.functional as F
 from einops import rearrange, repeat
 from .core import get_logger, module_device
 from .skeleton import PARTS
-from .generator import MotionGenerator, Context, gumbel_sample, unpack_text
+from .generator import MotionGenerator, Context, gumbel_sample, unpack_text, pack_linears
 
 # %% auto #0
-__all__ = ['cfg_logits', 'compose_logits', 'filter_logits', 'noise_generator', 'SampleConfig', 'sample_config', 'compiled_trunk',
-           'native_bf16', 'bf16_copy', 'sample', 'window_starts', 'slice_audio', 'sample_window', 'iter_long',
-           'sample_long', 'Span', 'TimelineText', 'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
+__all__ = ['KERNELS', 'ONEDNN_MIN_WIDTH', 'cfg_logits', 'compose_logits', 'filter_logits', 'noise_generator', 'SampleConfig',
+           'sample_config', 'compiled_trunk', 'native_bf16', 'bf16_copy', 'packed_copy', 'resolve_kernels', 'sample',
+           'window_starts', 'slice_audio', 'sample_window', 'iter_long', 'sample_long', 'Span', 'TimelineText',
+           'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
 
 # %% ../nbs/07_sampling.ipynb #8c00f1f4
 def cfg_logits(cond, uncond, scale: float):
@@ -91,6 +92,8 @@ def _check_codes(known, known_mask, sizes):
                          f"(expected 0..{sizes[k] - 1})")
 
 # %% ../nbs/07_sampling.ipynb #9edcbc70
+KERNELS = ("auto", "aten", "onednn")   # SampleConfig.kernels: who multiplies the matrices of a CPU pass
+
 @dataclass(frozen=True)
 class SampleConfig:
     "Every decoding setting of `sample` in one frozen value; `cfg.replace(steps=12)` gives a changed copy."
@@ -108,6 +111,7 @@ class SampleConfig:
     guidance_until: float = 1.0  # guide in the first fraction of the steps; after it, the conditional pass alone (half the batch)
     critic_until: float = 1.0    # re-mask by the critic in the first fraction of the steps; after it, by confidence (no critic pass)
     audio_share: float | None = None  # with text and audio: guide by each alone, the audio's direction this share of the text's (None: jointly)
+    kernels: str = "auto"        # the CPU's matrix products: 'aten' (torch's default), 'onednn' (weights prepacked once), 'auto' (see resolve_kernels)
 
     def __post_init__(self):
         if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
@@ -126,6 +130,7 @@ class SampleConfig:
         a = self.audio_share
         if a is not None and (not isinstance(a, (int, float)) or isinstance(a, bool) or not math.isfinite(a) or a < 0):
             raise ValueError(f"audio_share must be a finite number >= 0 or None, got {a!r}")
+        if self.kernels not in KERNELS: raise ValueError(f"kernels must be one of {KERNELS}, got {self.kernels!r}")
         object.__setattr__(self, "steps", int(self.steps))
 
     def replace(self, **settings) -> "SampleConfig":
@@ -178,12 +183,42 @@ def bf16_copy(model: MotionGenerator) -> MotionGenerator:
             "bf16=True on a CPU without AVX-512 (torch's CPU capability is %s): bfloat16 products are emulated here "
             "and make sampling several times slower than float32; leave bf16 off on this machine",
             torch.backends.cpu.get_cpu_capability())
-    try: key = tuple((t.data_ptr(), t._version) for t in (*model.parameters(), *model.buffers()))
-    except RuntimeError: key = tuple(t.data_ptr() for t in model.parameters())   # inference tensors have no version
-    hit = _BF16.get(model)
+    key, hit = _weights_key(model), _BF16.get(model)
     if hit is None or hit[0] != key:
         hit = (key, copy.deepcopy(model).to(torch.bfloat16).eval()); _BF16[model] = hit
     return hit[1]
+
+def _weights_key(model) -> tuple:
+    "Where each weight is and its version: a cached copy of `model` is made again when this changes."
+    try: return tuple((t.data_ptr(), t._version) for t in (*model.parameters(), *model.buffers()))
+    except RuntimeError: return tuple(t.data_ptr() for t in model.parameters())   # inference tensors have no version
+
+_PACKED = weakref.WeakKeyDictionary()   # model -> (weight versions, its copy with oneDNN-packed weights)
+
+def packed_copy(model):
+    "`pack_linears(model)` (the parameters shared, each Linear's weight prepacked for oneDNN), made once per model and again after its weights change."
+    key, hit = _weights_key(model), _PACKED.get(model)
+    if hit is None or hit[0] != key: hit = (key, pack_linears(model)); _PACKED[model] = hit
+    return hit[1]
+
+ONEDNN_MIN_WIDTH = 128   # 'auto' packs models at least this wide: narrower products gain less than oneDNN's per-call cost
+
+def resolve_kernels(cfg: SampleConfig, model) -> str:
+    """Who multiplies the matrices of `model`'s passes under `cfg`: 'onednn' or 'aten'. 'auto' is 'onednn' for float32
+    weights at least `ONEDNN_MIN_WIDTH` wide (`model.cfg.dim`) on an x86 CPU whose torch has oneDNN, decoded without
+    autocast or compile, and 'aten' everywhere else."""
+    import platform
+    p = next(model.parameters())
+    usable = (p.device.type == "cpu" and p.dtype == torch.float32 and torch.backends.mkldnn.is_available()
+              and not cfg.autocast and not cfg.compile)
+    if cfg.kernels == "onednn" and not usable:
+        raise ValueError(f"kernels='onednn' needs float32 weights on the CPU, a torch with oneDNN and neither autocast nor "
+                         f"compile; got {p.dtype} weights on {p.device}, torch.backends.mkldnn.is_available() "
+                         f"{torch.backends.mkldnn.is_available()}, autocast={cfg.autocast}, compile={cfg.compile}")
+    if cfg.kernels == "auto":
+        wide = getattr(getattr(model, "cfg", None), "dim", 0) >= ONEDNN_MIN_WIDTH
+        return "onednn" if usable and wide and platform.machine().lower() in ("x86_64", "amd64") else "aten"
+    return cfg.kernels
 
 @torch.inference_mode()
 def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, audio=None, cfg: SampleConfig | None = None,
@@ -201,6 +236,7 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
     if known is not None: _check_codes(known, known_mask, model.cfg.codebook_sizes)
     gen = noise_generator(seed, dev)   # on an accelerator the noise is drawn there (other tokens than the CPU gives)
     net = bf16_copy(model) if sc.bf16 else model
+    if resolve_kernels(sc, net) == "onednn": net = packed_copy(net)   # the same parameters, their products by oneDNN
     trunk = compiled_trunk() if sc.compile else None
     amp = torch.autocast(dev.type, dtype=torch.bfloat16) if sc.autocast else nullcontext()
     with _eval_mode(net), amp:

@@ -369,3 +369,44 @@ def test_pipeline_decoding_travels_with_the_pipeline(tmp_path):
     assert back.decoding == pipe.decoding
     with pytest.raises(ValueError, match="decoding must be a SampleConfig"):
         DMS(pipe.text_encoder, pipe.audio_features, pipe.tokenizer, pipe.global_predictor, pipe.generator, decoding={"steps": 3})
+
+
+WIDE = GeneratorConfig.small(codebook_sizes=(32, 16, 16), text_dim=8, audio_dim=4)   # 128 wide: 'auto' packs it on x86
+needs_onednn = pytest.mark.skipif(not torch.backends.mkldnn.is_available(), reason="this torch has no oneDNN")
+
+
+@needs_onednn
+def test_onednn_kernels_run_the_passes_on_a_packed_copy(cond, monkeypatch):
+    "kernels='onednn': every pass on `packed_copy(model)` (the same parameters, weights prepacked); 'aten': on the model."
+    torch.manual_seed(0); wide = MotionGenerator(WIDE).eval()
+    on_model, orig = [], MotionGenerator.infer
+    def infer(self, tokens, ctx, head="both", trunk=None):
+        on_model.append(self is wide); return orig(self, tokens, ctx, head, trunk)
+    monkeypatch.setattr(MotionGenerator, "infer", infer)
+    sample(wide, 8, steps=3, kernels="onednn", **cond); sample(wide, 8, steps=3, kernels="aten", **cond)
+    assert on_model == [False] * 5 + [True] * 5                     # 2 * 3 - 1 passes each
+    packed = S.packed_copy(wide)
+    assert "packed" in packed.blocks[0].ff[0].__dict__ and "packed" not in wide.blocks[0].ff[0].__dict__
+    assert packed.blocks[0].ff[0].weight is wide.blocks[0].ff[0].weight
+
+
+@needs_onednn
+def test_onednn_kernels_agree_with_torchs_products(cond):
+    "oneDNN sums in another order: the passes agree to float32 rounding, and the tokens (equal in every run so far) nearly all."
+    torch.manual_seed(1); wide = MotionGenerator(WIDE).eval()
+    x = torch.randint(0, 16, (2, 10, 3))
+    with torch.inference_mode():
+        ctx = wide.condition(10, 2, cond["text"], cond["text_mask"], cond["audio"])
+        (lg, cr), (lg2, cr2) = wide.infer(x, ctx), S.packed_copy(wide).infer(x, ctx)
+    assert torch.allclose(lg2, lg, atol=1e-4, rtol=1e-4) and torch.allclose(cr2, cr, atol=1e-4, rtol=1e-4)
+    same = [(sample(wide, 10, steps=6, seed=s, kernels="onednn", **cond) == sample(wide, 10, steps=6, seed=s, kernels="aten", **cond))
+            .float().mean().item() for s in range(4)]
+    assert min(same) >= 0.9, same
+
+
+def test_kernels_setting_is_checked():
+    with pytest.raises(ValueError, match=r"kernels must be one of \('auto', 'aten', 'onednn'\), got 'blas'"): S.SampleConfig(kernels="blas")
+    torch.manual_seed(0); wide = MotionGenerator(WIDE).eval()
+    with pytest.raises(ValueError, match="kernels='onednn' needs float32 weights"):
+        sample(wide, 6, steps=2, kernels="onednn", bf16=True)
+    assert S.resolve_kernels(S.SampleConfig(kernels="auto", compile=True), wide) == "aten"
