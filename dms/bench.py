@@ -16,9 +16,9 @@ from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinu
 from .sampling import sample, noise_generator, SampleConfig, resolve_kernels, packed_copy
 
 # %% auto #0
-__all__ = ['CLOCKS', 'PROMPTS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops', 'matmul_gflops',
-           'device_name', 'bench_sampling', 'peak_rss_mb', 'joint_speed', 'join_frames', 'bench_longform',
-           'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels', 'main']
+__all__ = ['CLOCKS', 'PROMPTS', 'STREAM_STEPS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops',
+           'matmul_gflops', 'device_name', 'bench_sampling', 'peak_rss_mb', 'joint_speed', 'join_frames',
+           'bench_longform', 'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -272,7 +272,9 @@ def current_rss_mb() -> float:
     try: return int(open("/proc/self/statm").read().split()[1]) * 4096 / 2 ** 20
     except (OSError, IndexError, ValueError): return 0.0
 
-def bench_stream(seconds: float = 180.0, chunk_s: float = 1.0, lookahead: float = 1.0, steps: int = 24,
+STREAM_STEPS = 4   # the default steps of `DMS.stream` (chapter 10c), which this benchmark times unless told otherwise
+
+def bench_stream(seconds: float = 180.0, chunk_s: float = 1.0, lookahead: float = 1.0, steps: int = STREAM_STEPS,
                  pretrained=None, seed: int = 0, random_tiny: bool = False, text: str = "a person dances to the music") -> dict:
     "`DMS.stream` over a beat track fed in `chunk_s` chunks: latency from a chunk's arrival to its motion, RSS over time."
     import numpy as np
@@ -341,9 +343,9 @@ def _add_sampling(sub):
                                                  guidance_until=a.guidance_until, critic_until=a.critic_until,
                                                  device=a.device, batch=a.batch, kernels=a.kernels, ar_kernels=a.ar_kernels))
 
-def _pipeline_options(p):
+def _pipeline_options(p, steps: int = 24):
     "Options shared by the benchmarks that run a whole pipeline (longform, stream)."
-    p.add_argument("--steps", type=int, default=24, help="masked decoding steps per window")
+    p.add_argument("--steps", type=int, default=steps, help=f"masked decoding steps per window (default {steps})")
     p.add_argument("--pretrained", default=None, help="pipeline folder (default: the bundled dms/pretrained)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--random-tiny", action="store_true", help="a random tiny pipeline instead (checks the mechanics only)")
@@ -367,7 +369,7 @@ def _add_stream(sub):
     p.add_argument("--seconds", type=float, default=180.0, help="seconds of audio")
     p.add_argument("--chunk-s", type=float, default=1.0, help="seconds of audio per chunk")
     p.add_argument("--lookahead", type=float, default=1.0, help="seconds of audio heard past the motion made")
-    _pipeline_options(p)
+    _pipeline_options(p, steps=STREAM_STEPS)   # DMS.stream's own default
     p.set_defaults(func=lambda a: bench_stream(a.seconds, a.chunk_s, a.lookahead, a.steps, a.pretrained, random_tiny=a.random_tiny))
 
 def bench_representation(frames: int = 10_000, codes: str = "gpvc", repeats: int = 3) -> dict:
