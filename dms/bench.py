@@ -12,7 +12,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from einops import rearrange
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinusoid, FeedForward, CrossAttention,
-                           GENERATOR_PRESETS, PRESET_ALIASES, apply_linear)
+                           GENERATOR_PRESETS, PRESET_ALIASES, apply_linear, pack_linears)
 from .sampling import sample, noise_generator, SampleConfig, resolve_kernels, packed_copy
 
 # %% auto #0
@@ -32,15 +32,13 @@ class CausalBlock(nn.Module):
 
     def forward(self, x, cache, kv):
         "x `(b, 1, d)` the newest token; cache: dict with 'k', 'v' `(b, h, L, e)` grown in place."
-        q, k, v = rearrange(apply_linear(self.qkv, self.n1(x)), "b L (three h e) -> three b h L e", three=3, h=self.heads)
+        q, k, v = rearrange(self.qkv(self.n1(x)), "b L (three h e) -> three b h L e", three=3, h=self.heads)
         cache["k"] = k if cache.get("k") is None else torch.cat([cache["k"], k], 2)
         cache["v"] = v if cache.get("v") is None else torch.cat([cache["v"], v], 2)
         y = F.scaled_dot_product_attention(q, cache["k"], cache["v"])   # the new token sees all earlier ones
-        x = x + apply_linear(self.out, rearrange(y, "b h L e -> b L (h e)"))
-        cr, (ck, cv, cm) = self.cross, kv                               # `CrossAttention.forward`, products through `apply_linear`
-        y = F.scaled_dot_product_attention(rearrange(apply_linear(cr.q, self.n2(x)), "b L (h e) -> b h L e", h=self.heads), ck, cv, attn_mask=cm)
-        x = x + apply_linear(cr.out, rearrange(y, "b h L e -> b L (h e)"))
-        return x + apply_linear(self.ff[3], F.gelu(apply_linear(self.ff[0], self.n3(x))))   # `apply_linear`: oneDNN's products in a `packed_copy`
+        x = x + self.out(rearrange(y, "b h L e -> b L (h e)"))
+        x = x + self.cross(self.n2(x), *kv)
+        return x + self.ff(self.n3(x))
 
 class ARBaseline(nn.Module):
     "Causal transformer over the flattened `(n * k)` token sequence, same width/depth as a `MotionGenerator`."
@@ -70,7 +68,7 @@ def ar_sample(model: ARBaseline, num_tokens: int, text, text_mask, temperature: 
         stream = i % K
         x = (model.emb(prev + stream * (cfg.num_codes + 1)) + pe[i])[:, None]   # (b, 1, d)
         for blk, kv, cache in zip(model.blocks, kvs, caches): x = blk(x, cache, kv)
-        logits = apply_linear(model.head, model.norm(x[:, 0])).float()                     # (b, c)
+        logits = model.head(model.norm(x[:, 0])).float()                     # (b, c)
         u = torch.rand(logits.shape, generator=gen, device=gen.device).clamp(1e-10, 1.0)
         prev = (logits / temperature - torch.log(-torch.log(u))).argmax(-1)  # Gumbel-max sample
         out[:, i] = prev
@@ -110,8 +108,10 @@ def _median_ms(fn, repeats: int, clock: str = "wall", device="cpu") -> float:
 def _product(a, b, kernels: str = "aten"):
     "`a @ b` as a callable, by torch's own products ('aten') or by oneDNN with `b` prepacked once ('onednn', as `packed_copy` does)."
     if kernels == "aten": return lambda: torch.matmul(a, b)
-    packed = torch.ops.mkldnn._reorder_linear_weight(b.t().contiguous(), None)
-    return lambda: torch.ops.mkldnn._linear_pointwise(a, packed, None, "none", [], "")
+    lin = nn.Linear(b.shape[0], b.shape[1], bias=False)
+    with torch.no_grad(): lin.weight.copy_(b.t())
+    lin = pack_linears(lin)
+    return lambda: apply_linear(lin, a)
 
 def _matmul_rate(a, b, repeats: int, clock: str = "wall", device="cpu", kernels: str = "aten") -> float:
     "GFLOP/s of `a @ b` (median of `repeats` runs) by `kernels`."
@@ -146,6 +146,16 @@ def device_name(device="cpu") -> str:
     except (OSError, StopIteration): pass
     return f"{model or 'CPU'} ({torch.backends.cpu.get_cpu_capability()})"
 
+def _random_generator(config: str, seconds: float, text_len: int, batch: int, seed: int, device="cpu"):
+    "A random `config` generator in eval mode on `device`, its token count for `seconds`, and random text, mask and audio."
+    torch.manual_seed(seed)
+    cfg = generator_config(config)
+    model = MotionGenerator(cfg).eval().to(device)
+    n = max(1, math.ceil(seconds * 30 / cfg.downsample))
+    text, mask = torch.randn(batch, text_len, cfg.text_dim), torch.ones(batch, text_len, dtype=torch.bool)
+    audio = torch.randn(batch, n * cfg.downsample, cfg.audio_dim)
+    return model, n, text.to(device), mask.to(device), audio.to(device)   # made on the CPU: the same inputs on every device
+
 def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24, repeats: int = 3,
                    guidance: float = 6.0, use_critic: bool = True, bf16: bool = False, window: int = 0,
                    text_len: int = 16, seed: int = 0, ar: bool = True, clock: str = "wall", compile: bool = False,
@@ -158,14 +168,9 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     if isinstance(batch, bool) or int(batch) != batch or batch < 1: raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
     if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     dev, batch, repeats = _bench_device(device, clock), int(batch), int(repeats)
-    torch.manual_seed(seed)
-    cfg = generator_config(config)
-    model = MotionGenerator(cfg).eval().to(dev)
+    model, n, text, mask, audio = _random_generator(config, seconds, text_len, batch, seed, dev)
+    cfg = model.cfg
     if bf16: model = model.to(torch.bfloat16)   # a bfloat16 copy: faster than autocast, which re-casts weights per op
-    n = max(1, math.ceil(seconds * 30 / cfg.downsample))
-    text, mask = torch.randn(batch, text_len, cfg.text_dim), torch.ones(batch, text_len, dtype=torch.bool)
-    audio = torch.randn(batch, n * cfg.downsample, cfg.audio_dim)
-    text, mask, audio = text.to(dev), mask.to(dev), audio.to(dev)       # made on the CPU: the same inputs on every device
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=guidance, use_critic=use_critic, seed=seed,
               compile=compile, guidance_until=guidance_until, critic_until=critic_until, kernels=kernels)
     used = resolve_kernels(SampleConfig(kernels=kernels, compile=compile), model)   # 'onednn' or 'aten': for both decoders
@@ -413,12 +418,7 @@ def bench_kernels(config: str = "small", seconds: float = 10.0, steps: int = 12,
     in one process on random weights: the median ms of each, their ratio, and in how many runs the tokens were equal."""
     if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     if not torch.backends.mkldnn.is_available(): raise ValueError("this torch has no oneDNN (torch.backends.mkldnn.is_available() is False)")
-    torch.manual_seed(seed)
-    cfg = generator_config(config)
-    model = MotionGenerator(cfg).eval()
-    n = max(1, math.ceil(seconds * 30 / cfg.downsample))
-    text, mask = torch.randn(1, text_len, cfg.text_dim), torch.ones(1, text_len, dtype=torch.bool)
-    audio = torch.randn(1, n * cfg.downsample, cfg.audio_dim)
+    model, n, text, mask, audio = _random_generator(config, seconds, text_len, 1, seed)
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance_until=until, critic_until=until)
     run = lambda kernels, s: sample(model, n, seed=s, kernels=kernels, **kw)
     run("aten", seed); run("onednn", seed)                                   # warm-up (and packing)

@@ -5,7 +5,7 @@ cross-attention and on audio by addition and FiLM, with a token-critic head shar
 
 # %% ../nbs/06_generator.ipynb #f1668106
 from __future__ import annotations
-import copy, math, json
+import copy, functools, math, json
 from dataclasses import dataclass, asdict, replace, fields, field
 from pathlib import Path
 import torch
@@ -426,13 +426,16 @@ def apply_linear(layer, x):
     return y.view(*x.shape[:-1], y.shape[-1])
 
 def pack_linears(model: nn.Module) -> nn.Module:
-    """A copy of `model` for inference on the CPU whose `nn.Linear` layers also hold their weight prepacked for oneDNN
-    (`apply_linear` uses it). The copy shares the parameters; pack again after they change (`dms.sampling.packed_copy` does)."""
+    """A copy of `model` for inference on the CPU whose `nn.Linear` layers also hold their weight prepacked for oneDNN, and
+    multiply by it whether called (`layer(x)`) or passed to `apply_linear`. The copy shares the parameters; pack again
+    after they change (`dms.sampling.packed_copy` does)."""
     memo = {id(t): t for t in (*model.parameters(), *model.buffers())}
     net = copy.deepcopy(model, memo).eval()
     with torch.no_grad():
         for mod in net.modules():
-            if isinstance(mod, nn.Linear): mod.packed = torch.ops.mkldnn._reorder_linear_weight(mod.weight.detach(), None)
+            if isinstance(mod, nn.Linear):
+                mod.packed = torch.ops.mkldnn._reorder_linear_weight(mod.weight.detach(), None)
+                mod.forward = functools.partial(apply_linear, mod)      # module calls take the packed product too
     return net
 
 def _mha(att, x, key_mask=None):

@@ -183,23 +183,21 @@ def bf16_copy(model: MotionGenerator) -> MotionGenerator:
             "bf16=True on a CPU without AVX-512 (torch's CPU capability is %s): bfloat16 products are emulated here "
             "and make sampling several times slower than float32; leave bf16 off on this machine",
             torch.backends.cpu.get_cpu_capability())
-    key, hit = _weights_key(model), _BF16.get(model)
-    if hit is None or hit[0] != key:
-        hit = (key, copy.deepcopy(model).to(torch.bfloat16).eval()); _BF16[model] = hit
-    return hit[1]
+    return _cached_copy(_BF16, model, lambda m: copy.deepcopy(m).to(torch.bfloat16).eval())
 
-def _weights_key(model) -> tuple:
-    "Where each weight is and its version: a cached copy of `model` is made again when this changes."
-    try: return tuple((t.data_ptr(), t._version) for t in (*model.parameters(), *model.buffers()))
-    except RuntimeError: return tuple(t.data_ptr() for t in model.parameters())   # inference tensors have no version
+def _cached_copy(cache, model, make):
+    "`cache[model]`'s copy, or `make(model)` kept there, made again when a weight of `model` moved or changed."
+    try: key = tuple((t.data_ptr(), t._version) for t in (*model.parameters(), *model.buffers()))
+    except RuntimeError: key = tuple(t.data_ptr() for t in model.parameters())   # inference tensors have no version
+    hit = cache.get(model)
+    if hit is None or hit[0] != key: hit = (key, make(model)); cache[model] = hit
+    return hit[1]
 
 _PACKED = weakref.WeakKeyDictionary()   # model -> (weight versions, its copy with oneDNN-packed weights)
 
 def packed_copy(model):
     "`pack_linears(model)` (the parameters shared, each Linear's weight prepacked for oneDNN), made once per model and again after its weights change."
-    key, hit = _weights_key(model), _PACKED.get(model)
-    if hit is None or hit[0] != key: hit = (key, pack_linears(model)); _PACKED[model] = hit
-    return hit[1]
+    return _cached_copy(_PACKED, model, pack_linears)
 
 ONEDNN_MIN_WIDTH = 128   # 'auto' packs models at least this wide: narrower products gain less than oneDNN's per-call cost
 
