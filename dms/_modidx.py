@@ -451,6 +451,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                                'dms.generator.cosine_mask': ('generator.html#cosine_mask', 'dms/generator.py'),
                                'dms.generator.generator_config': ('generator.html#generator_config', 'dms/generator.py'),
                                'dms.generator.gumbel_sample': ('generator.html#gumbel_sample', 'dms/generator.py'),
+                               'dms.generator.head_logits': ('generator.html#head_logits', 'dms/generator.py'),
                                'dms.generator.infer_trunk': ('generator.html#infer_trunk', 'dms/generator.py'),
                                'dms.generator.load_generator': ('generator.html#load_generator', 'dms/generator.py'),
                                'dms.generator.mlm_loss': ('generator.html#mlm_loss', 'dms/generator.py'),

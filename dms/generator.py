@@ -18,8 +18,8 @@ from .core import check_tensor, get_logger, module_device
 # %% auto #0
 __all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'GeneratorConfig', 'generator_config', 'sinusoid', 'SelfAttention',
            'CrossAttention', 'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text', 'Context', 'MotionGenerator',
-           'apply_linear', 'pack_linears', 'infer_trunk', 'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss',
-           'save_generator', 'load_generator']
+           'apply_linear', 'pack_linears', 'head_logits', 'infer_trunk', 'cosine_mask', 'gumbel_sample', 'binary_auc',
+           'mlm_loss', 'save_generator', 'load_generator']
 
 # %% ../nbs/06_generator.ipynb #0c8defb7
 from .skeleton import PARTS   # the token streams, in this order (k = 3; body-only HumanML3D: the first, k = 1)
@@ -418,17 +418,23 @@ def _pe(n: int, dim: int, device, dtype) -> torch.Tensor:
 
 def _ln(norm, x): return F.layer_norm(x, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
 
-def apply_linear(layer, x):
-    "`layer(x)` for an `nn.Linear` in inference: through its oneDNN-packed weight where `pack_linears` gave it one."
+def apply_linear(layer, x, gelu: bool = False):
+    """`layer(x)`, then GELU if `gelu`, for an `nn.Linear` in inference: through its oneDNN-packed weight where `pack_linears`
+    gave it one, the GELU then applied by oneDNN inside the product (`F.gelu`'s erf form, to float32 rounding)."""
     packed = layer.__dict__.get("packed")                    # a plain attribute: no nn.Module lookup per call
-    if packed is None: return F.linear(x, layer.weight, layer.bias)
-    y = torch.ops.mkldnn._linear_pointwise(x.reshape(-1, x.shape[-1]), packed, layer.bias, "none", [], "")
+    if packed is None:
+        y = F.linear(x, layer.weight, layer.bias)
+        return F.gelu(y) if gelu else y
+    y = torch.ops.mkldnn._linear_pointwise(x.reshape(-1, x.shape[-1]), packed, layer.bias, *_POST_OPS[gelu])
     return y.view(*x.shape[:-1], y.shape[-1])
+
+_POST_OPS = {False: ("none", [], ""), True: ("gelu", [], "none")}   # oneDNN's post-op: none, or GELU by erf (F.gelu's)
 
 def pack_linears(model: nn.Module) -> nn.Module:
     """A copy of `model` for inference on the CPU whose `nn.Linear` layers also hold their weight prepacked for oneDNN, and
-    multiply by it whether called (`layer(x)`) or passed to `apply_linear`. The copy shares the parameters; pack again
-    after they change (`dms.sampling.packed_copy` does)."""
+    multiply by it whether called (`layer(x)`) or passed to `apply_linear`; a `MotionGenerator`'s logits head is packed
+    too, one `(c, d)` weight per stream (`head_logits`). The copy shares the parameters; pack again after they change
+    (`dms.sampling.packed_copy` does)."""
     memo = {id(t): t for t in (*model.parameters(), *model.buffers())}
     net = copy.deepcopy(model, memo).eval()
     with torch.no_grad():
@@ -436,6 +442,8 @@ def pack_linears(model: nn.Module) -> nn.Module:
             if isinstance(mod, nn.Linear):
                 mod.packed = torch.ops.mkldnn._reorder_linear_weight(mod.weight.detach(), None)
                 mod.forward = functools.partial(apply_linear, mod)      # module calls take the packed product too
+        if isinstance(net, MotionGenerator):                             # and its logits head, one product per stream
+            net.head_packed = [torch.ops.mkldnn._reorder_linear_weight(w.detach(), None) for w in net.head_w]
     return net
 
 def _mha(att, x, key_mask=None):
@@ -458,7 +466,16 @@ def _block_infer(blk, x, kv, key_mask, film):
     x = x.add_(apply_linear(cr.out, y.transpose(1, 2).reshape(b * k, n, d)).view(b, k, n, d))
     if film is not None: x = x.mul_(film[0]).add_(film[1])                                  # film[0] is 1 + gamma
     ff1, ff2 = blk.ff[0], blk.ff[3]
-    return x.add_(apply_linear(ff2, F.gelu(apply_linear(ff1, _ln(blk.n4, x)))))
+    return x.add_(apply_linear(ff2, apply_linear(ff1, _ln(blk.n4, x), gelu=True)))
+
+def head_logits(model, h):
+    "The logits `(b, n, k, c)` of the final features `h (b, k, n, d)`: one packed product per stream where `pack_linears` packed the head."
+    packed = model.__dict__.get("head_packed")
+    if packed is None: return torch.einsum("bknd,kcd->bnkc", h, model.head_w) + model.head_b
+    b, K, n, d = h.shape
+    per_stream = [torch.ops.mkldnn._linear_pointwise(h[:, i].reshape(b * n, d), w, model.head_b[i], *_POST_OPS[False])
+                  for i, w in enumerate(packed)]                                             # K x (b n, c)
+    return torch.stack(per_stream, 1).view(b, n, K, -1)
 
 def infer_trunk(model, tokens, kv, audio, films, pe, key_mask, head: str, mask_codes: bool):
     "The pass of `infer` on prepared inputs (no Python-side data-dependent branches: `torch.compile` takes it whole)."
@@ -467,7 +484,7 @@ def infer_trunk(model, tokens, kv, audio, films, pe, key_mask, head: str, mask_c
     for blk, kvi, film in zip(model.blocks, kv, films): x = _block_infer(blk, x, kvi, key_mask, film)
     h = _ln(model.norm, x)                                                                   # (b, k, n, d)
     if head == "critic": return torch.einsum("bknd,kd->bnk", h, model.critic_w) + model.critic_b   # (b, n, k)
-    logits = torch.einsum("bknd,kcd->bnkc", h, model.head_w) + model.head_b                 # (b, n, k, c)
+    logits = head_logits(model, h)                                                           # (b, n, k, c)
     if mask_codes: logits = logits.masked_fill(~model.code_valid, -1e9)
     if head == "logits": return logits
     return logits, torch.einsum("bknd,kd->bnk", h, model.critic_w) + model.critic_b

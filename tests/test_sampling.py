@@ -388,6 +388,22 @@ def test_onednn_kernels_run_the_passes_on_a_packed_copy(cond, monkeypatch):
     packed = S.packed_copy(wide)
     assert "packed" in packed.blocks[0].ff[0].__dict__ and "packed" not in wide.blocks[0].ff[0].__dict__
     assert packed.blocks[0].ff[0].weight is wide.blocks[0].ff[0].weight
+    assert len(packed.__dict__["head_packed"]) == WIDE.num_streams and "head_packed" not in wide.__dict__
+
+
+@needs_onednn
+def test_packed_pass_applies_gelu_inside_the_product(cond, monkeypatch):
+    "The packed copy's feed-forward GELU is oneDNN's post-op (no separate F.gelu); the plain pass calls F.gelu once per block."
+    import dms.generator as G
+    torch.manual_seed(0); wide = MotionGenerator(WIDE).eval()
+    calls, orig = [], G.F.gelu
+    monkeypatch.setattr(G.F, "gelu", lambda x, *a, **k: calls.append(1) or orig(x, *a, **k))
+    x = torch.randint(0, 16, (1, 8, 3))
+    with torch.inference_mode():
+        ctx = wide.condition(8, 1, cond["text"][:1], cond["text_mask"][:1], cond["audio"][:1])
+        packed = S.packed_copy(wide)
+        n0 = len(calls); wide.infer(x, ctx, "logits"); n1 = len(calls); packed.infer(x, ctx, "logits")
+    assert (n1 - n0, len(calls) - n1) == (WIDE.depth, 0)
 
 
 @needs_onednn
