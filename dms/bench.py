@@ -17,8 +17,9 @@ from .sampling import sample, noise_generator, SampleConfig, resolve_kernels, pa
 
 # %% auto #0
 __all__ = ['CLOCKS', 'PROMPTS', 'STREAM_STEPS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops',
-           'matmul_gflops', 'device_name', 'bench_sampling', 'peak_rss_mb', 'joint_speed', 'join_frames',
-           'bench_longform', 'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels', 'main']
+           'matmul_gflops', 'device_name', 'random_generator', 'bench_sampling', 'peak_rss_mb', 'joint_speed',
+           'join_frames', 'bench_longform', 'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels',
+           'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -146,7 +147,7 @@ def device_name(device="cpu") -> str:
     except (OSError, StopIteration): pass
     return f"{model or 'CPU'} ({torch.backends.cpu.get_cpu_capability()})"
 
-def _random_generator(config: str, seconds: float, text_len: int, batch: int, seed: int, device="cpu"):
+def random_generator(config: str, seconds: float, text_len: int, batch: int, seed: int, device="cpu"):
     "A random `config` generator in eval mode on `device`, its token count for `seconds`, and random text, mask and audio."
     torch.manual_seed(seed)
     cfg = generator_config(config)
@@ -168,7 +169,7 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     if isinstance(batch, bool) or int(batch) != batch or batch < 1: raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
     if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     dev, batch, repeats = _bench_device(device, clock), int(batch), int(repeats)
-    model, n, text, mask, audio = _random_generator(config, seconds, text_len, batch, seed, dev)
+    model, n, text, mask, audio = random_generator(config, seconds, text_len, batch, seed, dev)
     cfg = model.cfg
     if bf16: model = model.to(torch.bfloat16)   # a bfloat16 copy: faster than autocast, which re-casts weights per op
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=guidance, use_critic=use_critic, seed=seed,
@@ -418,7 +419,7 @@ def bench_kernels(config: str = "small", seconds: float = 10.0, steps: int = 12,
     in one process on random weights: the median ms of each, their ratio, and in how many runs the tokens were equal."""
     if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     if not torch.backends.mkldnn.is_available(): raise ValueError("this torch has no oneDNN (torch.backends.mkldnn.is_available() is False)")
-    model, n, text, mask, audio = _random_generator(config, seconds, text_len, 1, seed)
+    model, n, text, mask, audio = random_generator(config, seconds, text_len, 1, seed)
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance_until=until, critic_until=until)
     run = lambda kernels, s: sample(model, n, seed=s, kernels=kernels, **kw)
     run("aten", seed); run("onednn", seed)                                   # warm-up (and packing)

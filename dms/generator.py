@@ -425,10 +425,14 @@ def apply_linear(layer, x, gelu: bool = False):
     if packed is None:
         y = F.linear(x, layer.weight, layer.bias)
         return F.gelu(y) if gelu else y
-    y = torch.ops.mkldnn._linear_pointwise(x.reshape(-1, x.shape[-1]), packed, layer.bias, *_POST_OPS[gelu])
+    y = _onednn_linear(x.reshape(-1, x.shape[-1]), packed, layer.bias, gelu)
     return y.view(*x.shape[:-1], y.shape[-1])
 
 _POST_OPS = {False: ("none", [], ""), True: ("gelu", [], "none")}   # oneDNN's post-op: none, or GELU by erf (F.gelu's)
+
+def _onednn_linear(x, packed, bias, gelu: bool = False):
+    "`x (rows, d)` times a weight `packed` by `pack_linears`, plus `bias`, then GELU if `gelu`: oneDNN's one call."
+    return torch.ops.mkldnn._linear_pointwise(x, packed, bias, *_POST_OPS[gelu])
 
 def pack_linears(model: nn.Module) -> nn.Module:
     """A copy of `model` for inference on the CPU whose `nn.Linear` layers also hold their weight prepacked for oneDNN, and
@@ -473,8 +477,7 @@ def head_logits(model, h):
     packed = model.__dict__.get("head_packed")
     if packed is None: return torch.einsum("bknd,kcd->bnkc", h, model.head_w) + model.head_b
     b, K, n, d = h.shape
-    per_stream = [torch.ops.mkldnn._linear_pointwise(h[:, i].reshape(b * n, d), w, model.head_b[i], *_POST_OPS[False])
-                  for i, w in enumerate(packed)]                                             # K x (b n, c)
+    per_stream = [_onednn_linear(h[:, i].reshape(b * n, d), w, model.head_b[i]) for i, w in enumerate(packed)]   # K x (b n, c)
     return torch.stack(per_stream, 1).view(b, n, K, -1)
 
 def infer_trunk(model, tokens, kv, audio, films, pe, key_mask, head: str, mask_codes: bool):

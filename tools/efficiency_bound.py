@@ -16,7 +16,7 @@ nothing between them, and one real sample whose products are timed where they ru
   bound            the ratio if everything but the products took no time
 Run it on an otherwise idle machine; the ratios compare measurements taken seconds apart."""
 from __future__ import annotations
-import argparse, json, math, statistics, time
+import argparse, json, statistics, time
 import torch
 
 
@@ -27,16 +27,13 @@ def main(argv=None) -> int:
     ap.add_argument("--until", type=float, default=0.5, help="guidance_until and critic_until (default 0.5)")
     ap.add_argument("--rounds", type=int, default=7, help="rounds; the medians are printed (default 7)")
     a = ap.parse_args(argv)
-    from dms.generator import MotionGenerator, generator_config
     from dms.sampling import sample
-    from dms.bench import count_flops, matmul_gflops
+    from dms.bench import count_flops, matmul_gflops, random_generator
     if not torch.backends.mkldnn.is_available(): raise SystemExit("this torch build has no oneDNN: nothing to measure")
-    torch.manual_seed(0)
-    cfg = generator_config(a.config)
-    model, n = MotionGenerator(cfg).eval(), math.ceil(10 * 30 / cfg.downsample)
-    kw = dict(text=torch.randn(1, 16, cfg.text_dim), text_mask=torch.ones(1, 16, dtype=torch.bool),
-              audio=torch.randn(1, n * cfg.downsample, cfg.audio_dim), steps=a.steps, guidance=6.0, use_critic=True,
-              seed=0, guidance_until=a.until, critic_until=a.until, kernels="onednn")
+    model, n, text, mask, audio = random_generator(a.config, seconds=10.0, text_len=16, batch=1, seed=0)   # the benchmark's inputs
+    cfg = model.cfg
+    kw = dict(text=text, text_mask=mask, audio=audio, steps=a.steps, guidance=6.0, use_critic=True, seed=0,
+              guidance_until=a.until, critic_until=a.until, kernels="onednn")
     ops = torch.ops.mkldnn
     product = ops._linear_pointwise
     calls, spent = [], [0.0]
