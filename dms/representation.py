@@ -43,8 +43,11 @@ def _heading(across: np.ndarray, smooth: float) -> np.ndarray:
     if smooth:
         from scipy.ndimage import gaussian_filter1d   # here, not at import: scipy.ndimage costs every process ~0.5 s
         forward = gaussian_filter1d(forward, smooth, axis=0, mode="nearest")
-    forward = forward / np.sqrt((forward ** 2).sum(-1))[:, None]
-    return qbetween(forward.astype(np.float32), np.array([0, 0, 1], np.float32))
+    # the yaw by -atan2(f_x, f_z) about +y, in float64: the same quaternion as qbetween(forward, +z), but well conditioned
+    # when forward is near -z, where qbetween's w = |f| + f.z cancels in float32 (1e-4 off for a clip facing backwards)
+    half = -0.5 * np.arctan2(forward[:, 0], forward[:, 2])                          # (T,) half the turn onto +z
+    q = np.zeros((len(forward), 4)); q[:, 0], q[:, 2] = np.cos(half), np.sin(half)
+    return q.astype(np.float32)
 
 def _raw_directions(sk: Skeleton) -> np.ndarray:
     "Unit rest directions (J, 3) of each joint's incoming bone (HumanML3D's raw offsets for its 22 joints)."

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from scipy.ndimage import gaussian_filter1d
 
 from dms.skeleton import get_skeleton, forward_kinematics, T2M_RAW_OFFSETS, T2M_BONE_LENGTHS, T2M_CHAINS
@@ -150,6 +150,7 @@ def test_recover_from_ric_matches_reference_positions():
 # ---------------------------------------------------------------- whole-body invariances and round trips
 @settings(max_examples=12, deadline=None)
 @given(st.floats(-np.pi, np.pi), st.floats(-5, 5), st.floats(-5, 5), st.integers(0, 50))
+@example(theta=-2.141592653589793, dx=0.0, dz=0.0, seed=2)   # turned to face -z at frame 13: qbetween's weak spot
 def test_heading_and_translation_invariance(theta, dx, dz, seed):
     P = synthetic_walk(25, "smplx52", fps=30.0, seed=seed)
     Q = dqrot(qyaw(np.float32(theta)), P) + np.float32([dx, 0, dz])
