@@ -44,6 +44,7 @@ parts:
       - file: nbs/05c_checkpoint
   - caption: The generator
     chapters:
+      - file: nbs/06_0_kernels
       - file: nbs/06_generator
       - file: nbs/06a_generator_training
       - file: nbs/07_sampling

@@ -12,14 +12,15 @@ import torch.nn as nn
 import torch.nn.functional as F
 from einops import rearrange
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinusoid, FeedForward, CrossAttention,
-                           GENERATOR_PRESETS, PRESET_ALIASES, apply_linear, pack_linears)
-from .sampling import sample, noise_generator, SampleConfig, resolve_kernels, packed_copy
+                           GENERATOR_PRESETS, PRESET_ALIASES, apply_linear, pack_linears, attend, fuse_attention)
+from .sampling import (sample, noise_generator, SampleConfig, resolve_kernels, packed_copy, product_kernels, KERNELS)
+from .kernels import fused_attention, load_kernels, kernels_error
 
 # %% auto #0
 __all__ = ['CLOCKS', 'PROMPTS', 'STREAM_STEPS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops',
            'matmul_gflops', 'device_name', 'random_generator', 'bench_sampling', 'peak_rss_mb', 'joint_speed',
            'join_frames', 'bench_longform', 'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels',
-           'main']
+           'bench_attention', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -36,8 +37,8 @@ class CausalBlock(nn.Module):
         q, k, v = rearrange(self.qkv(self.n1(x)), "b L (three h e) -> three b h L e", three=3, h=self.heads)
         cache["k"] = k if cache.get("k") is None else torch.cat([cache["k"], k], 2)
         cache["v"] = v if cache.get("v") is None else torch.cat([cache["v"], v], 2)
-        y = F.scaled_dot_product_attention(q, cache["k"], cache["v"])   # the new token sees all earlier ones
-        x = x + self.out(rearrange(y, "b h L e -> b L (h e)"))
+        y = attend(self, q, cache["k"], cache["v"])                   # (b, 1, h, e): the new token sees all earlier ones
+        x = x + self.out(rearrange(y, "b L h e -> b L (h e)"))
         x = x + self.cross(self.n2(x), *kv)
         return x + self.ff(self.n3(x))
 
@@ -174,7 +175,8 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     if bf16: model = model.to(torch.bfloat16)   # a bfloat16 copy: faster than autocast, which re-casts weights per op
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=guidance, use_critic=use_critic, seed=seed,
               compile=compile, guidance_until=guidance_until, critic_until=critic_until, kernels=kernels)
-    used = resolve_kernels(SampleConfig(kernels=kernels, compile=compile), model)   # 'onednn' or 'aten': for both decoders
+    used = resolve_kernels(SampleConfig(kernels=kernels, compile=compile), model)   # 'aten', 'onednn' or 'fused'
+    prods = product_kernels(used, model)                                 # who multiplies its matrices: the reference's too
     run = (lambda st=None: sample_long(model, n, window=window, stats=st, **kw)) if window else \
           (lambda st=None: sample(model, n, stats=st, **kw))
     st, t0 = {}, CLOCKS[clock](); run(st); _sync(dev)                    # warm-up (and compiling), counts evaluations
@@ -187,12 +189,12 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     rows = (2 if guidance else 1) * batch * n * cfg.num_streams
     mdt = torch.bfloat16 if bf16 else torch.float32
     a, bm = torch.randn(rows, cfg.dim, dtype=mdt, device=dev), torch.randn(cfg.dim, cfg.ff_mult * cfg.dim, dtype=mdt, device=dev)
-    product = _product(a, bm, used); product(); _sync(dev)              # by the sampler's own kernels
+    product = _product(a, bm, prods); product(); _sync(dev)             # by the sampler's own kernels
     burst = max(5, math.ceil(25 / max(_median_ms(product, 3, clock, dev), 1e-3)))   # >= 25 ms of them
     times, rates = [], []
     for _ in range(repeats):
         times.append(_median_ms(run, 1, clock, dev))
-        rates.append(_matmul_rate(a, bm, burst, clock, dev, used))
+        rates.append(_matmul_rate(a, bm, burst, clock, dev, prods))
     mlm_ms = statistics.median(times)
     effs = sorted(fl["flops"] / (t * 1e-3) / 1e9 / r for t, r in zip(times, rates))
     res = dict(config=config, seconds=seconds, steps=steps, batch=batch, mlm_ms=round(mlm_ms, 2),
@@ -200,11 +202,13 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     if ar:
         base = ARBaseline(cfg).eval().to(dev); ast = {}                  # float32 (its steps are memory-bound)
         ar_used = resolve_kernels(SampleConfig(kernels=ar_kernels), base)   # its one-row products: torch's own are fastest
-        net = packed_copy(base) if ar_used == "onednn" else base
+        fused = "fused" in (used, ar_used)                               # the sampler's attention kernel for both: like with like
+        net = fuse_attention(base) if fused else base
+        if product_kernels(ar_used, base) == "onednn": net = pack_linears(net)
         ar_sample(net, n, text, mask, stats=ast); _sync(dev)
         ar_ms = _median_ms(lambda: ar_sample(net, n, text, mask), repeats, clock, dev)
         res.update(ar_ms=round(ar_ms, 2), ar_per_sample_ms=round(ar_ms / batch, 3), ar_evals=ast["evals"],
-                   ar_over_mlm=round(ar_ms / mlm_ms, 2), ar_kernels=ar_used)
+                   ar_over_mlm=round(ar_ms / mlm_ms, 2), ar_kernels=ar_used, ar_attention="fused" if fused else "torch")
         if bf16:                                                         # the baseline in bfloat16 too, for fairness
             base = base.to(torch.bfloat16); ar_sample(base, n, text, mask)
             res.update(ar_bf16_ms=round(_median_ms(lambda: ar_sample(base, n, text, mask), repeats, clock, dev), 2))
@@ -339,11 +343,13 @@ def _add_sampling(sub):
                    help="where to run: cpu, cuda or cuda:N (the AR baseline and the reference matmul run there too)")
     p.add_argument("--batch", type=int, default=1,
                    help="samples decoded together (per_sample_ms in the JSON is mlm_ms / batch)")
-    p.add_argument("--kernels", default="auto", choices=["auto", "aten", "onednn"],
-                   help="who multiplies the matrices of the masked sampler's CPU passes and of the reference matmul "
-                        "(SampleConfig.kernels; auto: oneDNN with prepacked weights for float32 models >= 128 wide on x86)")
-    p.add_argument("--ar-kernels", default="aten", choices=["auto", "aten", "onednn"],
-                   help="the same for the autoregressive baseline (default aten: its one-row products are fastest so)")
+    p.add_argument("--kernels", default="auto", choices=list(KERNELS),
+                   help="the masked sampler's CPU kernels (SampleConfig.kernels), whose products the reference matmul uses too; "
+                        "auto: dms's fused attention where built (python -m dms.kernels), oneDNN's prepacked products for "
+                        "float32 models >= 128 wide on x86")
+    p.add_argument("--ar-kernels", default="aten", choices=list(KERNELS),
+                   help="the same for the autoregressive baseline (default aten: its one-row products are fastest so); "
+                        "its attention is dms's fused kernel whenever the masked sampler's is")
     p.set_defaults(func=lambda a: bench_sampling(a.config, a.seconds, a.steps, a.repeats, a.guidance, not a.no_critic,
                                                  a.bf16, a.window, ar=not a.no_ar, clock=a.clock, compile=a.compile,
                                                  guidance_until=a.guidance_until, critic_until=a.critic_until,
@@ -414,38 +420,85 @@ def _add_shards(sub):
     p.set_defaults(func=run)
 
 def bench_kernels(config: str = "small", seconds: float = 10.0, steps: int = 12, until: float = 0.5, repeats: int = 5,
-                  text_len: int = 16, seed: int = 0) -> dict:
-    """The masked sampler with torch's own products and with oneDNN's prepacked ones (`SampleConfig.kernels`), alternating
-    in one process on random weights: the median ms of each, their ratio, and in how many runs the tokens were equal."""
+                  text_len: int = 16, seed: int = 0, kernels: str = "onednn") -> dict:
+    """The masked sampler with torch's own kernels and with `kernels` ('onednn' or 'fused', `SampleConfig.kernels`),
+    alternating in one process on random weights: the median ms of each, their ratio, and in how many runs the tokens
+    were equal."""
     if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
-    if not torch.backends.mkldnn.is_available(): raise ValueError("this torch has no oneDNN (torch.backends.mkldnn.is_available() is False)")
+    if kernels not in ("onednn", "fused"): raise ValueError(f"kernels must be 'onednn' or 'fused', got {kernels!r}")
+    if kernels == "onednn" and not torch.backends.mkldnn.is_available(): raise ValueError("this torch has no oneDNN (torch.backends.mkldnn.is_available() is False)")
+    if kernels == "fused" and not load_kernels(): raise ValueError(f"dms's compiled kernels could not be built: {kernels_error()}")
     model, n, text, mask, audio = random_generator(config, seconds, text_len, 1, seed)
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance_until=until, critic_until=until)
-    run = lambda kernels, s: sample(model, n, seed=s, kernels=kernels, **kw)
-    run("aten", seed); run("onednn", seed)                                   # warm-up (and packing)
-    times, same = {"aten": [], "onednn": []}, 0
+    run = lambda k, s: sample(model, n, seed=s, kernels=k, **kw)
+    run("aten", seed); run(kernels, seed)                                    # warm-up (and packing)
+    times, same = {"aten": [], kernels: []}, 0
     for r in range(int(repeats)):
         out = {}
-        for k in ("aten", "onednn") if r % 2 == 0 else ("onednn", "aten"):   # alternating: the host's drift hits both
+        for k in ("aten", kernels) if r % 2 == 0 else (kernels, "aten"):     # alternating: the host's drift hits both
             t0 = time.perf_counter(); out[k] = run(k, seed + r); times[k].append((time.perf_counter() - t0) * 1e3)
-        same += int(torch.equal(out["aten"], out["onednn"]))
-    a, o = statistics.median(times["aten"]), statistics.median(times["onednn"])
-    return dict(bench="kernels", config=config, seconds=seconds, steps=steps, until=until, repeats=int(repeats),
-                aten_ms=round(a, 2), onednn_ms=round(o, 2), speedup=round(a / o, 3), same_tokens=same,
+        same += int(torch.equal(out["aten"], out[kernels]))
+    a, o = statistics.median(times["aten"]), statistics.median(times[kernels])
+    return dict(bench="kernels", config=config, seconds=seconds, steps=steps, until=until, repeats=int(repeats), kernels=kernels,
+                aten_ms=round(a, 2), **{f"{kernels}_ms": round(o, 2)}, speedup=round(a / o, 3), same_tokens=same,
                 auto=resolve_kernels(SampleConfig(), model), threads=torch.get_num_threads(), device_name=device_name())
 
 def _add_kernels(sub):
-    p = sub.add_parser("kernels", help="torch's products against oneDNN's prepacked ones, alternating in one process",
+    p = sub.add_parser("kernels", help="torch's kernels against oneDNN's prepacked products or dms's fused attention, alternating",
                        description="Decode --seconds of motion on a random --config generator with SampleConfig(kernels='aten') "
-                       "and kernels='onednn', alternating, --repeats times each. Prints one JSON line: the median ms of "
-                       "each, speedup (aten / onednn), same_tokens (runs whose tokens were equal) and what 'auto' picks.")
+                       "and kernels=--kernels ('onednn' or 'fused'), alternating, --repeats times each. Prints one JSON line: "
+                       "the median ms of each, speedup (aten / the other), same_tokens (runs whose tokens were equal) and "
+                       "what 'auto' picks.")
     _generator_options(p, config="small", steps=12)
     p.add_argument("--until", type=float, default=0.5, help="guidance and the critic in this first fraction of the steps")
     p.add_argument("--repeats", type=int, default=5, help="timed runs of each")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    p.set_defaults(func=lambda a: bench_kernels(a.config, a.seconds, a.steps, a.until, a.repeats))
+    p.add_argument("--kernels", default="onednn", choices=["onednn", "fused"], help="what to time against torch's kernels")
+    p.set_defaults(func=lambda a: bench_kernels(a.config, a.seconds, a.steps, a.until, a.repeats, kernels=a.kernels))
 
-BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards, _add_kernels]   # append a function(subparsers) to add a benchmark
+def bench_attention(config: str = "tiny", seconds: float = 10.0, text_len: int = 16, repeats: int = 50) -> dict:
+    """Torch's `scaled_dot_product_attention` against dms's `fused_attention` on the three attentions of a `config`
+    generator's guided pass over `seconds` (random inputs, in alternating runs of 10 calls in one process): the median µs
+    of a call, the speed-up, and the largest difference of their outputs."""
+    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
+    if not load_kernels(): raise ValueError(f"dms's compiled kernels could not be built: {kernels_error()}")
+    cfg = generator_config(config)
+    n, K, H, e = max(1, round(seconds * 30 / 4)), cfg.num_streams, cfg.heads, cfg.dim // cfg.heads   # 4 frames a token
+    g = torch.Generator().manual_seed(0)
+    def qkv(B, L): return torch.randn(B, L, 3, H, e, generator=g).permute(2, 0, 3, 1, 4)    # the projection's views
+    text_mask = torch.ones(2 * K, 1, 1, text_len + 1, dtype=torch.bool); text_mask[K:, ..., 1:] = False   # the unconditional half sees the null key
+    shapes = {"parts": (*qkv(2 * n, K), None), "time": (*qkv(2 * K, n), None),
+              "text": (qkv(2 * K, n)[0], *torch.randn(2, 2 * K, H, text_len + 1, e, generator=g), text_mask)}
+    res = {}
+    for name, (q, k, v, m) in shapes.items():
+        calls = {"torch": lambda: F.scaled_dot_product_attention(q, k, v, attn_mask=m).transpose(1, 2).reshape(q.shape[0], q.shape[2], -1),
+                 "fused": lambda: fused_attention(q, k, v, m).reshape(q.shape[0], q.shape[2], -1)}
+        for call in calls.values(): call()
+        times = {which: [] for which in calls}
+        for r in range(-(-int(repeats) // 10)):   # runs of 10 calls, alternating: each kernel timed warm, the drift on both
+            for which in (calls if r % 2 == 0 else list(calls)[::-1]):
+                t0 = time.perf_counter()
+                for _ in range(10): calls[which]()
+                times[which].append((time.perf_counter() - t0) * 1e5)
+        t, f = statistics.median(times["torch"]), statistics.median(times["fused"])
+        res[name] = dict(shape=[q.shape[0], H, q.shape[2], k.shape[2], e], torch_us=round(t, 1), fused_us=round(f, 1),
+                         speedup=round(t / f, 2), max_abs_diff=float((calls["torch"]() - calls["fused"]()).abs().max()))
+    return dict(bench="attention", config=config, seconds=seconds, repeats=int(repeats), **res,
+                threads=torch.get_num_threads(), device_name=device_name())
+
+def _add_attention(sub):
+    p = sub.add_parser("attention", help="torch's attention kernel against dms's fused one on the generator's shapes",
+                       description="Time F.scaled_dot_product_attention and dms.kernels.fused_attention, in alternating runs of 10 calls, on the "
+                       "three attentions of a --config generator's guided pass (over the parts, over time, over the text) "
+                       "for --seconds of motion. Prints one JSON line: per attention, the call's shape (B, h, Lq, Lk, e), "
+                       "the median µs of each kernel, the speed-up and the largest difference of their outputs.")
+    p.add_argument("--config", default="tiny", help="generator preset: " + ", ".join([*GENERATOR_PRESETS, *PRESET_ALIASES]))
+    p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (30 fps, 4 frames a token)")
+    p.add_argument("--repeats", type=int, default=50, help="timed calls of each (in runs of 10)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.set_defaults(func=lambda a: bench_attention(a.config, a.seconds, repeats=a.repeats))
+
+BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards, _add_kernels, _add_attention]   # append a function(subparsers) to add a benchmark
 
 def main(argv=None) -> dict:
     "Entry point of `python -m dms.bench`."

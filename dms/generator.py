@@ -14,12 +14,13 @@ import torch.nn.functional as F
 from einops import rearrange, repeat
 from fastcore.basics import patch
 from .core import check_tensor, get_logger, module_device
+from .kernels import HEAD_WIDTHS, load_kernels, kernels_error
 
 # %% auto #0
-__all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'GeneratorConfig', 'generator_config', 'sinusoid', 'SelfAttention',
-           'CrossAttention', 'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text', 'Context', 'MotionGenerator',
-           'apply_linear', 'pack_linears', 'head_logits', 'infer_trunk', 'cosine_mask', 'gumbel_sample', 'binary_auc',
-           'mlm_loss', 'save_generator', 'load_generator']
+__all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'GeneratorConfig', 'generator_config', 'sinusoid', 'attend',
+           'SelfAttention', 'CrossAttention', 'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text', 'Context',
+           'MotionGenerator', 'apply_linear', 'pack_linears', 'fuse_attention', 'head_logits', 'infer_trunk',
+           'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator', 'load_generator']
 
 # %% ../nbs/06_generator.ipynb #0c8defb7
 from .skeleton import PARTS   # the token streams, in this order (k = 3; body-only HumanML3D: the first, k = 1)
@@ -118,6 +119,12 @@ def sinusoid(n: int, dim: int, device=None, dtype=torch.float32) -> torch.Tensor
     return pe.to(dtype)
 
 # %% ../nbs/06_generator.ipynb #9301e43a
+def attend(att, q, k, v, mask=None):
+    """Attention by the heads of `att` in eval mode, `F.scaled_dot_product_attention(q, k, v, attn_mask=mask)` as `(B, L, h, e)`:
+    by dms's compiled kernel where `fuse_attention` marked `att` (chapter [kernels](06_0_kernels)), else by torch's."""
+    if att.__dict__.get("fused"): return torch.ops.dms.attention(q, k, v, mask, 1 / math.sqrt(q.shape[-1]))   # the op checks its inputs
+    return F.scaled_dot_product_attention(q, k, v, attn_mask=mask).transpose(1, 2)
+
 class SelfAttention(nn.Module):
     "Multi-head self-attention over the second axis of `(B, L, d)` with an optional key mask `(B, L)`."
     def __init__(self, dim, heads, dropout=0.0):
@@ -128,8 +135,9 @@ class SelfAttention(nn.Module):
     def forward(self, x, key_mask=None):
         q, k, v = rearrange(self.qkv(x), "B L (three h e) -> three B h L e", three=3, h=self.heads)
         mask = None if key_mask is None else key_mask[:, None, None, :]                       # (B, 1, 1, L)
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0)
-        return self.out(rearrange(y, "B h L e -> B L (h e)"))
+        if self.training: y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=self.dropout).transpose(1, 2)
+        else: y = attend(self, q, k, v, mask)                                                  # (B, L, h, e)
+        return self.out(rearrange(y, "B L h e -> B L (h e)"))
 
 # %% ../nbs/06_generator.ipynb #c9f90dcf
 class CrossAttention(nn.Module):
@@ -153,9 +161,10 @@ class CrossAttention(nn.Module):
 
     def forward(self, x, k, v, mask):
         q = rearrange(self.q(x), "B L (h e) -> B h L e", h=self.heads)
-        y = F.scaled_dot_product_attention(q, k.to(q.dtype), v.to(q.dtype), attn_mask=mask,
-                                           dropout_p=self.dropout if self.training else 0.0)
-        return self.out(rearrange(y, "B h L e -> B L (h e)"))
+        k, v = k.to(q.dtype), v.to(q.dtype)
+        if self.training: y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=self.dropout).transpose(1, 2)
+        else: y = attend(self, q, k, v, mask)                                                  # (B, L, h, e)
+        return self.out(rearrange(y, "B L h e -> B L (h e)"))
 
 # %% ../nbs/06_generator.ipynb #353192b3
 class ResConv(nn.Module):
@@ -450,12 +459,24 @@ def pack_linears(model: nn.Module) -> nn.Module:
             net.head_packed = [torch.ops.mkldnn._reorder_linear_weight(w.detach(), None) for w in net.head_w]
     return net
 
+def fuse_attention(model: nn.Module) -> nn.Module:
+    """A copy of `model` for inference on the CPU whose attention modules (each module with `heads` and an `out`
+    projection: `SelfAttention`, `CrossAttention`, the benchmark's causal blocks) run through dms's compiled kernel in
+    `attend`, where their head width is one it is built for (`dms.kernels.HEAD_WIDTHS`). The copy shares the parameters;
+    `pack_linears(fuse_attention(model))` packs its products too (`dms.sampling.fused_copy` does)."""
+    if not load_kernels(): raise RuntimeError(f"fuse_attention needs dms's compiled kernels, which could not be built here: {kernels_error()}")
+    memo = {id(t): t for t in (*model.parameters(), *model.buffers())}
+    net = copy.deepcopy(model, memo).eval()
+    for mod in net.modules():
+        heads, out = getattr(mod, "heads", None), getattr(mod, "out", None)
+        if isinstance(heads, int) and isinstance(out, nn.Linear) and out.in_features // heads in HEAD_WIDTHS: mod.fused = True
+    return net
+
 def _mha(att, x, key_mask=None):
     "`SelfAttention.forward` in eval mode with views instead of einops patterns (same numbers)."
     B, L, d = x.shape
     q, k, v = apply_linear(att.qkv, x).view(B, L, 3, att.heads, d // att.heads).permute(2, 0, 3, 1, 4)
-    y = F.scaled_dot_product_attention(q, k, v, attn_mask=key_mask)
-    return apply_linear(att.out, y.permute(0, 2, 1, 3).reshape(B, L, d))
+    return apply_linear(att.out, attend(att, q, k, v, key_mask).reshape(B, L, d))
 
 def _block_infer(blk, x, kv, key_mask, film):
     "`Block.forward` in eval mode: FiLM terms given, `key_mask (b k, 1, 1, n)` or None (no padding)."
@@ -466,8 +487,8 @@ def _block_infer(blk, x, kv, key_mask, film):
     x = x.add_(_mha(blk.temporal, _ln(blk.n2, x).reshape(b * k, n, d), key_mask).view(b, k, n, d))
     cr, (ck, cv, cm) = blk.cross, kv
     q = apply_linear(cr.q, _ln(blk.n3, x).reshape(b * k, n, d)).view(b * k, n, cr.heads, d // cr.heads).transpose(1, 2)
-    y = F.scaled_dot_product_attention(q, ck.to(q.dtype), cv.to(q.dtype), attn_mask=cm)
-    x = x.add_(apply_linear(cr.out, y.transpose(1, 2).reshape(b * k, n, d)).view(b, k, n, d))
+    y = attend(cr, q, ck.to(q.dtype), cv.to(q.dtype), cm)                                  # (b k, n, h, e)
+    x = x.add_(apply_linear(cr.out, y.reshape(b * k, n, d)).view(b, k, n, d))
     if film is not None: x = x.mul_(film[0]).add_(film[1])                                  # film[0] is 1 + gamma
     ff1, ff2 = blk.ff[0], blk.ff[3]
     return x.add_(apply_linear(ff2, apply_linear(ff1, _ln(blk.n4, x), gelu=True)))

@@ -13,13 +13,14 @@ import torch.nn.functional as F
 from einops import rearrange, repeat
 from .core import get_logger, module_device
 from .skeleton import PARTS
-from .generator import MotionGenerator, Context, gumbel_sample, unpack_text, pack_linears
+from .generator import MotionGenerator, Context, gumbel_sample, unpack_text, pack_linears, fuse_attention
+from .kernels import load_kernels, kernels_error
 
 # %% auto #0
 __all__ = ['KERNELS', 'ONEDNN_MIN_WIDTH', 'cfg_logits', 'compose_logits', 'filter_logits', 'noise_generator', 'SampleConfig',
-           'sample_config', 'compiled_trunk', 'native_bf16', 'bf16_copy', 'packed_copy', 'resolve_kernels', 'sample',
-           'window_starts', 'slice_audio', 'sample_window', 'iter_long', 'sample_long', 'Span', 'TimelineText',
-           'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
+           'sample_config', 'compiled_trunk', 'native_bf16', 'bf16_copy', 'packed_copy', 'product_kernels',
+           'fused_copy', 'resolve_kernels', 'sample', 'window_starts', 'slice_audio', 'sample_window', 'iter_long',
+           'sample_long', 'Span', 'TimelineText', 'sample_timeline', 'frames_to_token_mask', 'inpaint', 'edit_parts']
 
 # %% ../nbs/07_sampling.ipynb #8c00f1f4
 def cfg_logits(cond, uncond, scale: float):
@@ -92,7 +93,7 @@ def _check_codes(known, known_mask, sizes):
                          f"(expected 0..{sizes[k] - 1})")
 
 # %% ../nbs/07_sampling.ipynb #9edcbc70
-KERNELS = ("auto", "aten", "onednn")   # SampleConfig.kernels: who multiplies the matrices of a CPU pass
+KERNELS = ("auto", "aten", "onednn", "fused")   # SampleConfig.kernels: who runs the products and the attention of a CPU pass
 
 @dataclass(frozen=True)
 class SampleConfig:
@@ -111,7 +112,7 @@ class SampleConfig:
     guidance_until: float = 1.0  # guide in the first fraction of the steps; after it, the conditional pass alone (half the batch)
     critic_until: float = 1.0    # re-mask by the critic in the first fraction of the steps; after it, by confidence (no critic pass)
     audio_share: float | None = None  # with text and audio: guide by each alone, the audio's direction this share of the text's (None: jointly)
-    kernels: str = "auto"        # the CPU's matrix products: 'aten' (torch's default), 'onednn' (weights prepacked once), 'auto' (see resolve_kernels)
+    kernels: str = "auto"        # a CPU pass's kernels: 'aten' (torch's), 'onednn' (products, weights prepacked once), 'fused' (dms's attention too), 'auto' (see resolve_kernels)
 
     def __post_init__(self):
         if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
@@ -201,19 +202,38 @@ def packed_copy(model):
 
 ONEDNN_MIN_WIDTH = 128   # 'auto' packs models at least this wide: narrower products gain less than oneDNN's per-call cost
 
+def product_kernels(kernels: str, model) -> str:
+    "Who multiplies the matrices of `model` under resolved `kernels`: 'onednn' for 'onednn', and for 'fused' where `model` is wide enough on x86; else 'aten'."
+    import platform
+    if kernels == "fused":
+        wide = getattr(getattr(model, "cfg", None), "dim", 0) >= ONEDNN_MIN_WIDTH
+        return "onednn" if wide and torch.backends.mkldnn.is_available() and platform.machine().lower() in ("x86_64", "amd64") else "aten"
+    return "onednn" if kernels == "onednn" else "aten"
+
+_FUSED = weakref.WeakKeyDictionary()    # model -> (weight versions, its copy with dms's attention kernel)
+
+def fused_copy(model):
+    "`fuse_attention(model)`, its products packed too where `product_kernels('fused', model)` says oneDNN; made once per model."
+    return _cached_copy(_FUSED, model, lambda m: pack_linears(fuse_attention(m)) if product_kernels("fused", m) == "onednn" else fuse_attention(m))
+
 def resolve_kernels(cfg: SampleConfig, model) -> str:
-    """Who multiplies the matrices of `model`'s passes under `cfg`: 'onednn' or 'aten'. 'auto' is 'onednn' for float32
-    weights at least `ONEDNN_MIN_WIDTH` wide (`model.cfg.dim`) on an x86 CPU whose torch has oneDNN, decoded without
-    autocast or compile, and 'aten' everywhere else."""
+    """Which kernels run `model`'s passes under `cfg`: 'aten', 'onednn' or 'fused'. 'auto' is 'fused' where dms's
+    compiled kernels are already built (`dms.kernels.load_kernels`; 'auto' never builds them) for float32 weights on the
+    CPU decoded without autocast or compile; else 'onednn' for such weights at least `ONEDNN_MIN_WIDTH` wide
+    (`model.cfg.dim`) on an x86 CPU whose torch has oneDNN; and 'aten' everywhere else."""
     import platform
     p = next(model.parameters())
-    usable = (p.device.type == "cpu" and p.dtype == torch.float32 and torch.backends.mkldnn.is_available()
-              and not cfg.autocast and not cfg.compile)
-    if cfg.kernels == "onednn" and not usable:
-        raise ValueError(f"kernels='onednn' needs float32 weights on the CPU, a torch with oneDNN and neither autocast nor "
-                         f"compile; got {p.dtype} weights on {p.device}, torch.backends.mkldnn.is_available() "
+    cpu32 = p.device.type == "cpu" and p.dtype == torch.float32 and not cfg.autocast and not cfg.compile
+    usable = cpu32 and torch.backends.mkldnn.is_available()
+    if cfg.kernels in ("onednn", "fused") and not (usable if cfg.kernels == "onednn" else cpu32):
+        raise ValueError(f"kernels={cfg.kernels!r} needs float32 weights on the CPU{', a torch with oneDNN' if cfg.kernels == 'onednn' else ''} "
+                         f"and neither autocast nor compile; got {p.dtype} weights on {p.device}, torch.backends.mkldnn.is_available() "
                          f"{torch.backends.mkldnn.is_available()}, autocast={cfg.autocast}, compile={cfg.compile}")
+    if cfg.kernels == "fused" and not load_kernels():
+        raise ValueError(f"kernels='fused' needs dms's compiled kernels, which could not be built here ({kernels_error()}); "
+                         "kernels='auto' falls back to torch's")
     if cfg.kernels == "auto":
+        if cpu32 and load_kernels(build=False): return "fused"
         wide = getattr(getattr(model, "cfg", None), "dim", 0) >= ONEDNN_MIN_WIDTH
         return "onednn" if usable and wide and platform.machine().lower() in ("x86_64", "amd64") else "aten"
     return cfg.kernels
@@ -234,7 +254,9 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
     if known is not None: _check_codes(known, known_mask, model.cfg.codebook_sizes)
     gen = noise_generator(seed, dev)   # on an accelerator the noise is drawn there (other tokens than the CPU gives)
     net = bf16_copy(model) if sc.bf16 else model
-    if resolve_kernels(sc, net) == "onednn": net = packed_copy(net)   # the same parameters, their products by oneDNN
+    kernels = resolve_kernels(sc, net)
+    if kernels == "onednn": net = packed_copy(net)                      # the same parameters, their products by oneDNN
+    elif kernels == "fused": net = fused_copy(net)                      # ... and the attention by dms's kernel
     trunk = compiled_trunk() if sc.compile else None
     amp = torch.autocast(dev.type, dtype=torch.bfloat16) if sc.autocast else nullcontext()
     with _eval_mode(net), amp:

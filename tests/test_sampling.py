@@ -421,7 +421,7 @@ def test_onednn_kernels_agree_with_torchs_products(cond):
 
 
 def test_kernels_setting_is_checked():
-    with pytest.raises(ValueError, match=r"kernels must be one of \('auto', 'aten', 'onednn'\), got 'blas'"): S.SampleConfig(kernels="blas")
+    with pytest.raises(ValueError, match=r"kernels must be one of \('auto', 'aten', 'onednn', 'fused'\), got 'blas'"): S.SampleConfig(kernels="blas")
     torch.manual_seed(0); wide = MotionGenerator(WIDE).eval()
     with pytest.raises(ValueError, match="kernels='onednn' needs float32 weights"):
         sample(wide, 6, steps=2, kernels="onednn", bf16=True)

@@ -2,10 +2,11 @@
 """How close masked decoding can come to the sampling benchmark's efficiency goal: the products' share of the work and
 their rate, in the sample and back to back, against the same reference matmul.
 
-    python tools/efficiency_bound.py [--config base] [--steps 4] [--until 0.5] [--rounds 7]
+    python tools/efficiency_bound.py [--config base] [--steps 4] [--until 0.5] [--rounds 7] [--kernels fused]
 
 One process, a random `config` generator, 10 s of motion (75 tokens), guidance 6 with the critic, on oneDNN's packed
-products (SampleConfig(kernels='onednn')). Each round times, in turn: the reference (the FF layer's shape over the
+products (SampleConfig(kernels='onednn'); 'fused' adds dms's compiled attention, for models at least 128 wide, whose
+products it packs). Each round times, in turn: the reference (the FF layer's shape over the
 guided batch, as `python -m dms.bench sampling` takes it), every product of one sample replayed back to back with
 nothing between them, and one real sample whose products are timed where they run. It prints one JSON line of medians:
   ref_gflops       the reference's rate (the mean of a burst before and one after the sample)
@@ -26,14 +27,20 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=4, help="decoding steps (default 4)")
     ap.add_argument("--until", type=float, default=0.5, help="guidance_until and critic_until (default 0.5)")
     ap.add_argument("--rounds", type=int, default=7, help="rounds; the medians are printed (default 7)")
+    ap.add_argument("--kernels", default="onednn", choices=["onednn", "fused"],
+                    help="the sampler's kernels: oneDNN's products alone, or with dms's fused attention (default onednn)")
     a = ap.parse_args(argv)
     from dms.sampling import sample
     from dms.bench import count_flops, matmul_gflops, random_generator
     if not torch.backends.mkldnn.is_available(): raise SystemExit("this torch build has no oneDNN: nothing to measure")
     model, n, text, mask, audio = random_generator(a.config, seconds=10.0, text_len=16, batch=1, seed=0)   # the benchmark's inputs
     cfg = model.cfg
+    from dms.sampling import product_kernels
+    if a.kernels == "fused" and product_kernels("fused", model) != "onednn":
+        raise SystemExit(f"--kernels fused multiplies a {cfg.dim}-wide model's matrices with torch's own products, which this "
+                         "tool does not time; use --kernels onednn")
     kw = dict(text=text, text_mask=mask, audio=audio, steps=a.steps, guidance=6.0, use_critic=True, seed=0,
-              guidance_until=a.until, critic_until=a.until, kernels="onednn")
+              guidance_until=a.until, critic_until=a.until, kernels=a.kernels)
     ops = torch.ops.mkldnn
     product = ops._linear_pointwise
     calls, spent = [], [0.0]
@@ -66,7 +73,7 @@ def main(argv=None) -> int:
     finally:
         ops._linear_pointwise = product
     med = {k: round(statistics.median(r[k] for r in out), 3) for k in out[0]}
-    print(json.dumps(dict(config=a.config, steps=a.steps, until=a.until, gflop=round(fl["flops"] / 1e9, 2),
+    print(json.dumps(dict(config=a.config, steps=a.steps, until=a.until, kernels=a.kernels, gflop=round(fl["flops"] / 1e9, 2),
                           product_share=round(pflops / fl["flops"], 3), rounds=a.rounds, threads=torch.get_num_threads(), **med)))
     return 0
 

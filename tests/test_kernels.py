@@ -1,0 +1,123 @@
+"dms's compiled attention kernel (dms.kernels) and the sampler's kernels='fused' path that uses it."
+import logging, math, shutil
+import pytest
+import torch
+import torch.nn.functional as F
+from hypothesis import given, settings, strategies as st, HealthCheck
+
+import dms.kernels as K
+import dms.generator as G
+import dms.sampling as S
+from dms.generator import GeneratorConfig, MotionGenerator, SelfAttention, CrossAttention, fuse_attention
+from dms.sampling import sample
+
+HAS_CXX = shutil.which("c++") is not None
+needs_kernels = pytest.mark.skipif(not (HAS_CXX and K.load_kernels()), reason="no C++ compiler: dms's kernels cannot be built here")
+WIDE = GeneratorConfig.small(codebook_sizes=(32, 16, 16), text_dim=8, audio_dim=4)   # 128 wide: products packed too
+
+
+@pytest.fixture
+def cond():
+    g = torch.Generator().manual_seed(0)
+    return dict(text=torch.randn(2, 5, 8, generator=g), text_mask=torch.ones(2, 5, dtype=torch.bool), audio=torch.randn(2, 40, 4, generator=g))
+
+
+def test_kernels_build_where_a_compiler_is():
+    "On a machine with a C++ compiler (CI's) the kernels must build: a broken source fails here, not silently."
+    if not HAS_CXX: pytest.skip("no C++ compiler")
+    assert K.load_kernels(), K.kernels_error()
+    assert K.kernels_error() is None and hasattr(torch.ops.dms, "attention")
+
+
+@needs_kernels
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(B=st.integers(1, 5), H=st.integers(1, 4), Lq=st.integers(1, 40), Lk=st.integers(1, 90),
+       E=st.sampled_from(K.HEAD_WIDTHS), masked=st.booleans(), seed=st.integers(0, 2**16), scale=st.floats(0.1, 4.0))
+def test_fused_attention_equals_torchs(B, H, Lq, Lk, E, masked, seed, scale):
+    "Any shape the kernel takes, both of its loop shapes (few keys and long runs), with and without a key mask."
+    g = torch.Generator().manual_seed(seed)
+    q = torch.randn(B, Lq, H, E, generator=g).transpose(1, 2) * scale              # a strided view, like the projections'
+    k, v = torch.randn(2, B, H, Lk, E, generator=g)
+    mask = None
+    if masked:
+        mask = torch.rand(B, 1, 1, Lk, generator=g) > 0.4
+        mask[..., int(torch.randint(Lk, (1,), generator=g))] = True                # every query sees one key at least
+    ref = F.scaled_dot_product_attention(q, k, v, attn_mask=mask).transpose(1, 2)
+    out = K.fused_attention(q, k, v, mask)
+    assert out.shape == (B, Lq, H, E) and out.is_contiguous()
+    assert torch.allclose(out, ref, atol=2e-5, rtol=1e-4), (out - ref).abs().max()
+
+
+@needs_kernels
+def test_fused_attention_broadcast_mask_and_no_visible_key():
+    q, k, v = torch.randn(3, 4, 2, 30, 32)
+    one = torch.rand(1, 1, 1, 30) > 0.5; one[..., 3] = True                        # one mask for the whole batch
+    ref = F.scaled_dot_product_attention(q, k, v, attn_mask=one).transpose(1, 2)
+    assert torch.allclose(K.fused_attention(q, k, v, one), ref, atol=2e-5)
+    none = torch.zeros(4, 1, 1, 30, dtype=torch.bool)                                # torch gives zeros there too
+    assert torch.equal(K.fused_attention(q, k, v, none), torch.zeros(4, 30, 2, 32))
+
+
+def test_fused_attention_refuses_what_it_cannot_take():
+    q = torch.randn(2, 4, 5, 16)
+    with pytest.raises(ValueError, match=r"head width must be one of \(16, 32, 64, 128\), got 24"):
+        K.fused_attention(*torch.randn(3, 2, 4, 5, 24))
+    with pytest.raises(ValueError, match="q must be a .* float32 CPU tensor, got .*torch.float16"):
+        K.fused_attention(q.half(), q, q)
+    with pytest.raises(ValueError, match=r"mask must be bool \(B or 1, 1, 1, 5\), got \(2, 1, 1, 5\) torch.float32"):
+        K.fused_attention(q, q, q, torch.ones(2, 1, 1, 5))
+
+
+def test_a_failed_build_falls_back_to_torchs_kernels(tmp_path, monkeypatch, caplog):
+    "No compiler: load_kernels says False once, with why; 'auto' then takes the kernels it took before; 'fused' says why not."
+    monkeypatch.setattr(K, "_STATE", {})
+    monkeypatch.setenv("DMS_CACHE", str(tmp_path))                                  # nothing built there
+    monkeypatch.setenv("CXX", "/bin/false")                                          # a compiler that always fails
+    assert K.load_kernels(build=False) is False and K.kernels_error() is None      # not built, not tried
+    with caplog.at_level(logging.WARNING, logger="dms"):
+        assert K.load_kernels() is False
+    assert K.kernels_error() and "could not be built" in caplog.text
+    torch.manual_seed(0); tiny, wide = MotionGenerator(GeneratorConfig.tiny(text_dim=8, audio_dim=4)), MotionGenerator(WIDE)
+    x86 = S.product_kernels("fused", wide) == "onednn"
+    assert S.resolve_kernels(S.SampleConfig(), tiny) == "aten"
+    assert S.resolve_kernels(S.SampleConfig(), wide) == ("onednn" if x86 else "aten")
+    with pytest.raises(ValueError, match="kernels='fused' needs dms's compiled kernels, which could not be built here"):
+        S.resolve_kernels(S.SampleConfig(kernels="fused"), tiny)
+
+
+@needs_kernels
+@pytest.mark.parametrize("cfg", [GeneratorConfig.tiny(text_dim=8, audio_dim=4), WIDE], ids=["tiny", "small"])
+def test_fused_kernels_run_every_attention_and_keep_the_tokens(cfg, cond, monkeypatch):
+    "'auto' takes 'fused' once the kernels are built: every attention of every pass runs dms's kernel, the tokens as torch's."
+    torch.manual_seed(0); model = MotionGenerator(cfg).eval()
+    assert S.resolve_kernels(S.SampleConfig(), model) == "fused"
+    calls, orig = [], torch.ops.dms.attention
+    monkeypatch.setattr(torch.ops.dms, "attention", lambda *a: calls.append(a[0].shape) or orig(*a))
+    kw = dict(steps=4, guidance_until=0.5, critic_until=0.5, **cond)
+    ref = [sample(model, 10, seed=s, kernels="aten", **kw) for s in range(3)]
+    assert not calls                                                                  # torch's path calls it never
+    out = [sample(model, 10, seed=s, **kw) for s in range(3)]
+    assert len(calls) == 3 * 6 * 3 * cfg.depth                                        # samples x passes x attentions x blocks
+    same = [torch.equal(a, b) for a, b in zip(out, ref)]
+    agree = min((a == b).float().mean().item() for a, b in zip(out, ref))
+    assert agree >= 0.9, same                                                         # equal in every run so far; sums in another order
+    fused = S.fused_copy(model)
+    assert fused.blocks[0].cross.__dict__.get("fused") and "fused" not in model.blocks[0].cross.__dict__
+    assert fused.blocks[0].ff[0].weight is model.blocks[0].ff[0].weight
+    assert ("packed" in fused.blocks[0].ff[0].__dict__) == (S.product_kernels("fused", model) == "onednn")
+
+
+@needs_kernels
+def test_fused_modules_train_through_torchs_kernel():
+    "Marked modules run dms's kernel in eval mode only: in training (dropout, gradients) they take torch's, which differentiates."
+    torch.manual_seed(0)
+    net = torch.nn.ModuleDict(dict(s=SelfAttention(32, 2), c=CrossAttention(32, 8, 2)))
+    fused = fuse_attention(net)
+    x, ctx, m = torch.randn(2, 7, 32), torch.randn(2, 5, 8), torch.ones(2, 5, dtype=torch.bool)
+    with torch.no_grad():
+        assert torch.allclose(fused["s"](x), net["s"](x), atol=1e-5)
+        kv = net["c"].project_kv(ctx, m)
+        assert torch.allclose(fused["c"](x, *kv), net["c"](x, *kv), atol=1e-5)
+    fused.train()
+    fused["s"](x).sum().backward()
+    assert net["s"].qkv.weight.grad is not None and net["s"].qkv.weight.grad.abs().sum() > 0   # the parameters are shared
