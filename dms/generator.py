@@ -443,13 +443,17 @@ def _onednn_linear(x, packed, bias, gelu: bool = False):
     "`x (rows, d)` times a weight `packed` by `pack_linears`, plus `bias`, then GELU if `gelu`: oneDNN's one call."
     return torch.ops.mkldnn._linear_pointwise(x, packed, bias, *_POST_OPS[gelu])
 
+def _inference_copy(model: nn.Module) -> nn.Module:
+    "A copy of `model` in eval mode that shares its parameters and buffers (what `pack_linears` and `fuse_attention` then mark)."
+    memo = {id(t): t for t in (*model.parameters(), *model.buffers())}
+    return copy.deepcopy(model, memo).eval()
+
 def pack_linears(model: nn.Module) -> nn.Module:
     """A copy of `model` for inference on the CPU whose `nn.Linear` layers also hold their weight prepacked for oneDNN, and
     multiply by it whether called (`layer(x)`) or passed to `apply_linear`; a `MotionGenerator`'s logits head is packed
     too, one `(c, d)` weight per stream (`head_logits`). The copy shares the parameters; pack again after they change
     (`dms.sampling.packed_copy` does)."""
-    memo = {id(t): t for t in (*model.parameters(), *model.buffers())}
-    net = copy.deepcopy(model, memo).eval()
+    net = _inference_copy(model)
     with torch.no_grad():
         for mod in net.modules():
             if isinstance(mod, nn.Linear):
@@ -465,8 +469,7 @@ def fuse_attention(model: nn.Module) -> nn.Module:
     `attend`, where their head width is one it is built for (`dms.kernels.HEAD_WIDTHS`). The copy shares the parameters;
     `pack_linears(fuse_attention(model))` packs its products too (`dms.sampling.fused_copy` does)."""
     if not load_kernels(): raise RuntimeError(f"fuse_attention needs dms's compiled kernels, which could not be built here: {kernels_error()}")
-    memo = {id(t): t for t in (*model.parameters(), *model.buffers())}
-    net = copy.deepcopy(model, memo).eval()
+    net = _inference_copy(model)
     for mod in net.modules():
         heads, out = getattr(mod, "heads", None), getattr(mod, "out", None)
         if isinstance(heads, int) and isinstance(out, nn.Linear) and out.in_features // heads in HEAD_WIDTHS: mod.fused = True

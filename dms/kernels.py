@@ -5,7 +5,7 @@ tokens) in one C++ pass per batch and head, built once on the user's machine; to
 
 # %% ../nbs/06_0_kernels.ipynb #2d531ee2
 from __future__ import annotations
-import argparse, contextlib, hashlib, json, math, os, shutil, sys, time
+import argparse, contextlib, functools, hashlib, json, math, os, shutil, sys, time
 import torch
 from .core import cache_dir, get_logger
 
@@ -248,6 +248,7 @@ def kernel_flags(capability: str | None = None) -> list[str]:
     isa = next((flags for name, flags in _ISA_FLAGS.items() if cap.startswith(name)), [])
     return ["-O3", "-std=c++17", "-fopenmp", *isa]
 
+@functools.lru_cache(maxsize=None)   # 'auto' asks for it on every sample until the kernels are built
 def kernel_name(capability: str | None = None) -> str:
     "The compiled library's name: a hash of the source, the flags and torch's version."
     key = "\n".join([ATTENTION_SRC, " ".join(kernel_flags(capability)), torch.__version__])
@@ -320,7 +321,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rebuild", action="store_true", help="delete the built library and build it again, showing the compiler's output")
     a = ap.parse_args(argv)
     folder = cache_dir("kernels") / kernel_name()
-    if a.rebuild and _STATE.get("loaded") is None: shutil.rmtree(folder, ignore_errors=True)
+    if a.rebuild: shutil.rmtree(folder, ignore_errors=True)
     t = time.perf_counter(); ok = load_kernels(verbose=a.rebuild); took = time.perf_counter() - t
     res = dict(loaded=ok, name=kernel_name(), folder=str(folder), flags=kernel_flags(), seconds=round(took, 1))
     if ok:

@@ -202,13 +202,15 @@ def packed_copy(model):
 
 ONEDNN_MIN_WIDTH = 128   # 'auto' packs models at least this wide: narrower products gain less than oneDNN's per-call cost
 
-def product_kernels(kernels: str, model) -> str:
-    "Who multiplies the matrices of `model` under resolved `kernels`: 'onednn' for 'onednn', and for 'fused' where `model` is wide enough on x86; else 'aten'."
+def _onednn_pays(model) -> bool:
+    "Whether oneDNN's packed products pay for `model`: at least `ONEDNN_MIN_WIDTH` wide (`model.cfg.dim`), on x86, in a torch with oneDNN."
     import platform
-    if kernels == "fused":
-        wide = getattr(getattr(model, "cfg", None), "dim", 0) >= ONEDNN_MIN_WIDTH
-        return "onednn" if wide and torch.backends.mkldnn.is_available() and platform.machine().lower() in ("x86_64", "amd64") else "aten"
-    return "onednn" if kernels == "onednn" else "aten"
+    wide = getattr(getattr(model, "cfg", None), "dim", 0) >= ONEDNN_MIN_WIDTH
+    return wide and torch.backends.mkldnn.is_available() and platform.machine().lower() in ("x86_64", "amd64")
+
+def product_kernels(kernels: str, model) -> str:
+    "Who multiplies the matrices of `model` under resolved `kernels`: 'onednn' for 'onednn', and for 'fused' where oneDNN pays (as 'auto' decides); else 'aten'."
+    return "onednn" if kernels == "onednn" or (kernels == "fused" and _onednn_pays(model)) else "aten"
 
 _FUSED = weakref.WeakKeyDictionary()    # model -> (weight versions, its copy with dms's attention kernel)
 
@@ -221,7 +223,6 @@ def resolve_kernels(cfg: SampleConfig, model) -> str:
     compiled kernels are already built (`dms.kernels.load_kernels`; 'auto' never builds them) for float32 weights on the
     CPU decoded without autocast or compile; else 'onednn' for such weights at least `ONEDNN_MIN_WIDTH` wide
     (`model.cfg.dim`) on an x86 CPU whose torch has oneDNN; and 'aten' everywhere else."""
-    import platform
     p = next(model.parameters())
     cpu32 = p.device.type == "cpu" and p.dtype == torch.float32 and not cfg.autocast and not cfg.compile
     usable = cpu32 and torch.backends.mkldnn.is_available()
@@ -234,8 +235,7 @@ def resolve_kernels(cfg: SampleConfig, model) -> str:
                          "kernels='auto' falls back to torch's")
     if cfg.kernels == "auto":
         if cpu32 and load_kernels(build=False): return "fused"
-        wide = getattr(getattr(model, "cfg", None), "dim", 0) >= ONEDNN_MIN_WIDTH
-        return "onednn" if usable and wide and platform.machine().lower() in ("x86_64", "amd64") else "aten"
+        return "onednn" if cpu32 and _onednn_pays(model) else "aten"
     return cfg.kernels
 
 @torch.inference_mode()

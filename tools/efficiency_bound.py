@@ -30,12 +30,11 @@ def main(argv=None) -> int:
     ap.add_argument("--kernels", default="onednn", choices=["onednn", "fused"],
                     help="the sampler's kernels: oneDNN's products alone, or with dms's fused attention (default onednn)")
     a = ap.parse_args(argv)
-    from dms.sampling import sample
+    from dms.sampling import sample, product_kernels
     from dms.bench import count_flops, matmul_gflops, random_generator
     if not torch.backends.mkldnn.is_available(): raise SystemExit("this torch build has no oneDNN: nothing to measure")
     model, n, text, mask, audio = random_generator(a.config, seconds=10.0, text_len=16, batch=1, seed=0)   # the benchmark's inputs
     cfg = model.cfg
-    from dms.sampling import product_kernels
     if a.kernels == "fused" and product_kernels("fused", model) != "onednn":
         raise SystemExit(f"--kernels fused multiplies a {cfg.dim}-wide model's matrices with torch's own products, which this "
                          "tool does not time; use --kernels onednn")
