@@ -14,13 +14,13 @@ from einops import rearrange
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinusoid, FeedForward, CrossAttention,
                            GENERATOR_PRESETS, PRESET_ALIASES, apply_linear, pack_linears, attend, fuse_attention)
 from .sampling import (sample, noise_generator, SampleConfig, resolve_kernels, packed_copy, product_kernels, KERNELS)
-from .kernels import fused_attention, load_kernels, kernels_error
+from .kernels import fused_attention, load_kernels, kernels_error, rand
 
 # %% auto #0
 __all__ = ['CLOCKS', 'PROMPTS', 'STREAM_STEPS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops',
            'matmul_gflops', 'device_name', 'random_generator', 'bench_sampling', 'peak_rss_mb', 'joint_speed',
            'join_frames', 'bench_longform', 'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels',
-           'bench_attention', 'main']
+           'bench_attention', 'bench_noise', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -456,6 +456,16 @@ def _add_kernels(sub):
     p.add_argument("--kernels", default="onednn", choices=["onednn", "fused"], help="what to time against torch's kernels")
     p.set_defaults(func=lambda a: bench_kernels(a.config, a.seconds, a.steps, a.until, a.repeats, kernels=a.kernels))
 
+def _alternating_us(calls: dict, repeats: int) -> dict:
+    "The median µs of a call of each of `calls` (name -> function), timed in alternating runs of 10 calls: each warm, the host's drift on all."
+    times = {which: [] for which in calls}
+    for r in range(-(-int(repeats) // 10)):
+        for which in (calls if r % 2 == 0 else list(calls)[::-1]):
+            t0 = time.perf_counter()
+            for _ in range(10): calls[which]()
+            times[which].append((time.perf_counter() - t0) * 1e5)
+    return {which: statistics.median(ts) for which, ts in times.items()}
+
 def bench_attention(config: str = "tiny", seconds: float = 10.0, text_len: int = 16, repeats: int = 50) -> dict:
     """Torch's `scaled_dot_product_attention` against dms's `fused_attention` on the three attentions of a `config`
     generator's guided pass over `seconds` (random inputs, in alternating runs of 10 calls in one process): the median µs
@@ -474,17 +484,19 @@ def bench_attention(config: str = "tiny", seconds: float = 10.0, text_len: int =
         calls = {"torch": lambda: F.scaled_dot_product_attention(q, k, v, attn_mask=m).transpose(1, 2).reshape(q.shape[0], q.shape[2], -1),
                  "fused": lambda: fused_attention(q, k, v, m).reshape(q.shape[0], q.shape[2], -1)}
         for call in calls.values(): call()
-        times = {which: [] for which in calls}
-        for r in range(-(-int(repeats) // 10)):   # runs of 10 calls, alternating: each kernel timed warm, the drift on both
-            for which in (calls if r % 2 == 0 else list(calls)[::-1]):
-                t0 = time.perf_counter()
-                for _ in range(10): calls[which]()
-                times[which].append((time.perf_counter() - t0) * 1e5)
-        t, f = statistics.median(times["torch"]), statistics.median(times["fused"])
+        t, f = _alternating_us(calls, repeats).values()
         res[name] = dict(shape=[q.shape[0], H, q.shape[2], k.shape[2], e], torch_us=round(t, 1), fused_us=round(f, 1),
                          speedup=round(t / f, 2), max_abs_diff=float((calls["torch"]() - calls["fused"]()).abs().max()))
     return dict(bench="attention", config=config, seconds=seconds, repeats=int(repeats), **res,
                 threads=torch.get_num_threads(), device_name=device_name())
+
+def _kernel_options(p, bench):
+    "The options of the benchmarks that time one of dms's kernels against torch's on a generator's shapes, run by `bench`."
+    p.add_argument("--config", default="tiny", help="generator preset: " + ", ".join([*GENERATOR_PRESETS, *PRESET_ALIASES]))
+    p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (30 fps, 4 frames a token)")
+    p.add_argument("--repeats", type=int, default=50, help="timed calls of each (in runs of 10)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.set_defaults(func=lambda a: bench(a.config, a.seconds, repeats=a.repeats))
 
 def _add_attention(sub):
     p = sub.add_parser("attention", help="torch's attention kernel against dms's fused one on the generator's shapes",
@@ -492,13 +504,34 @@ def _add_attention(sub):
                        "three attentions of a --config generator's guided pass (over the parts, over time, over the text) "
                        "for --seconds of motion. Prints one JSON line: per attention, the call's shape (B, h, Lq, Lk, e), "
                        "the median µs of each kernel, the speed-up and the largest difference of their outputs.")
-    p.add_argument("--config", default="tiny", help="generator preset: " + ", ".join([*GENERATOR_PRESETS, *PRESET_ALIASES]))
-    p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (30 fps, 4 frames a token)")
-    p.add_argument("--repeats", type=int, default=50, help="timed calls of each (in runs of 10)")
-    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    p.set_defaults(func=lambda a: bench_attention(a.config, a.seconds, repeats=a.repeats))
+    _kernel_options(p, bench_attention)
 
-BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards, _add_kernels, _add_attention]   # append a function(subparsers) to add a benchmark
+def bench_noise(config: str = "tiny", seconds: float = 10.0, repeats: int = 50) -> dict:
+    """`torch.rand` against `dms.kernels.rand` on the uniform numbers of one decoding step's Gumbel noise for a `config`
+    generator over `seconds` (the logits' shape), in alternating runs of 10 calls in one process: the median µs of a
+    call, the speed-up, and whether both gave the same numbers and left their generators in the same state."""
+    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
+    if not load_kernels(): raise ValueError(f"dms's compiled kernels could not be built: {kernels_error()}")
+    cfg = generator_config(config)
+    shape = (1, max(1, round(seconds * 30 / 4)), cfg.num_streams, cfg.num_codes)   # (b, n, k, c): cfg_logits' output
+    gens = {"torch": torch.Generator().manual_seed(0), "dms": torch.Generator().manual_seed(0)}
+    calls = {"torch": lambda: torch.rand(shape, generator=gens["torch"]), "dms": lambda: rand(shape, gens["dms"])}
+    same = all(torch.equal(calls["torch"](), calls["dms"]()) for _ in range(3)) and torch.equal(*(g.get_state() for g in gens.values()))
+    t, d = _alternating_us(calls, repeats).values()
+    return dict(bench="noise", config=config, seconds=seconds, shape=list(shape), numbers=math.prod(shape), repeats=int(repeats),
+                torch_us=round(t, 1), dms_us=round(d, 1), speedup=round(t / d, 2), same_numbers=same,
+                threads=torch.get_num_threads(), device_name=device_name())
+
+def _add_noise(sub):
+    p = sub.add_parser("noise", help="torch.rand against dms's kernel for the sampler's noise (the same numbers)",
+                       description="Time torch.rand and dms.kernels.rand, in alternating runs of 10 calls, on the uniform numbers of one "
+                       "decoding step of a --config generator for --seconds of motion (one per code of every position and part). "
+                       "Prints one JSON line: the shape, the median µs of each, the speed-up, and same_numbers (the numbers and "
+                       "the generators' states after are equal).")
+    _kernel_options(p, bench_noise)
+
+BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards, _add_kernels, _add_attention,
+              _add_noise]   # append a function(subparsers) to add a benchmark
 
 def main(argv=None) -> dict:
     "Entry point of `python -m dms.bench`."

@@ -358,7 +358,11 @@ def condition(self: MotionGenerator, num_tokens, batch, text=None, text_mask=Non
         if audio.shape[0] != b or audio.shape[-1] != cfg.audio_dim:
             raise ValueError(f"audio must be (b, t, {cfg.audio_dim}) or (b, {K}, t, {cfg.audio_dim}) with b = {b}, got {tuple(audio.shape)}")
         a, valid = self.audio_frames(audio, n, audio_mask, pad_mask)                         # (b k, 4n, da), (b k, 4n)
-        aud = rearrange(self.audio_tcn(a.to(dt), valid), "(b k) n d -> b k n d", b=b)
+        shared = audio.ndim == 3 and (audio_mask is None or torch.as_tensor(audio_mask).ndim == 2)   # one track for all K streams
+        if shared:   # the K rows of a sample are the same frames: the TCN runs once per sample
+            one = rearrange(self.audio_tcn(a[::K].to(dt), valid[::K]), "b n d -> b 1 n d")
+            aud = one.expand(b, K, *one.shape[2:])
+        else: aud = rearrange(self.audio_tcn(a.to(dt), valid), "(b k) n d -> b k n d", b=b)
         has = rearrange(valid, "(b k) (n f) -> b k n f", b=b, f=cfg.downsample).any(-1)       # (b, K, n) token has audio
         aud = torch.where(drop_audio[:, None, None, None] | ~has[..., None], null, aud)       # no audio -> learned null
     return Context(kv, aud, b)

@@ -14,7 +14,7 @@ from einops import rearrange, repeat
 from .core import get_logger, module_device
 from .skeleton import PARTS
 from .generator import MotionGenerator, Context, gumbel_sample, unpack_text, pack_linears, fuse_attention
-from .kernels import load_kernels, kernels_error
+from .kernels import load_kernels, kernels_error, rand
 
 # %% auto #0
 __all__ = ['KERNELS', 'ONEDNN_MIN_WIDTH', 'cfg_logits', 'compose_logits', 'filter_logits', 'noise_generator', 'SampleConfig',
@@ -46,9 +46,12 @@ def filter_logits(logits, top_k: int | None = None, top_p: float | None = None):
 # %% ../nbs/07_sampling.ipynb #35661aa1
 @contextmanager
 def _eval_mode(model):
-    was = model.training; model.eval()
+    "Every module of `model` in eval mode inside; after, the modules that were training train again (none is touched where none was)."
+    training = [m for m in model.modules() if m.training]
+    for m in training: m.training = False
     try: yield
-    finally: model.train(was)
+    finally:
+        for m in training: m.training = True
 
 def noise_generator(seed: int, device=None) -> torch.Generator:
     "The sampler's random source, seeded with `seed`: on the CPU by default, on `device` where that has generators."
@@ -59,7 +62,7 @@ def noise_generator(seed: int, device=None) -> torch.Generator:
 
 def _gumbel(shape, gen):
     "Standard Gumbel noise of `shape` from generator `gen`, on its device, computed in place (one buffer, no temporaries)."
-    return torch.rand(shape, generator=gen, device=gen.device).clamp_(1e-10, 1.0).log_().neg_().clamp_(min=1e-10).log_().neg_()
+    return rand(shape, gen).clamp_(1e-10, 1.0).log_().neg_().clamp_(min=1e-10).log_().neg_()   # rand: torch.rand's numbers
 
 def _sample_codes(logits, temperature: float, gen):
     "`gumbel_sample`'s codes for `logits (..., c)` (same noise, same tokens), with the noise made in place."

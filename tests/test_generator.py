@@ -316,6 +316,23 @@ def test_missing_audio_is_the_null_embedding(model):
         with pytest.raises(ValueError, match="audio_mask must be"): model.condition(6, 2, audio=aud, audio_mask=mk[:, :20])
 
 
+def test_one_track_is_encoded_once_per_sample(model):
+    "Audio per sample feeds the audio TCN b rows, not b * K copies of the same frames; a track per stream still takes b * K."
+    aud = torch.randn(2, 24, 4, generator=torch.Generator().manual_seed(9))
+    rows = []
+    hook = model.audio_tcn.register_forward_hook(lambda m, args, out: rows.append(args[0].shape[0]))
+    try:
+        with torch.no_grad():
+            shared = model.condition(6, 2, audio=aud).audio                                           # (b, k, n, d)
+            streams = model.condition(6, 2, audio=aud[:, None].expand(2, 3, 24, 4).clone()).audio   # the same track per stream
+            masked = model.condition(6, 2, audio=aud, audio_mask=torch.arange(24)[None].expand(2, 24) < 16).audio
+    finally: hook.remove()
+    assert rows == [2, 6, 2]
+    torch.testing.assert_close(shared, streams, atol=1e-5, rtol=1e-5)
+    assert torch.equal(shared[:, 0], shared[:, 2]) and not torch.equal(shared[0], shared[1])
+    assert not torch.allclose(masked[:, :, 4:], shared[:, :, 4:])
+
+
 def test_audio_stats_normalize_and_travel_with_the_model(tmp_path):
     torch.manual_seed(8)
     m = MotionGenerator(CFG).eval()

@@ -1,4 +1,4 @@
-"dms's compiled attention kernel (dms.kernels) and the sampler's kernels='fused' path that uses it."
+"dms's compiled kernels (dms.kernels): the attention and the sampler's kernels='fused' path that uses it, and torch.rand's numbers drawn fast."
 import logging, math, shutil
 import pytest
 import torch
@@ -77,6 +77,8 @@ def test_a_failed_build_falls_back_to_torchs_kernels(tmp_path, monkeypatch, capl
     with caplog.at_level(logging.WARNING, logger="dms"):
         assert K.load_kernels() is False
     assert K.kernels_error() and "could not be built" in caplog.text
+    g1, g2 = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
+    assert torch.equal(K.rand((700,), g1), torch.rand(700, generator=g2))            # torch's own draws then
     torch.manual_seed(0); tiny, wide = MotionGenerator(GeneratorConfig.tiny(text_dim=8, audio_dim=4)), MotionGenerator(WIDE)
     x86 = S.product_kernels("fused", wide) == "onednn"
     assert S.resolve_kernels(S.SampleConfig(), tiny) == "aten"
@@ -121,3 +123,37 @@ def test_fused_modules_train_through_torchs_kernel():
     fused.train()
     fused["s"](x).sum().backward()
     assert net["s"].qkv.weight.grad is not None and net["s"].qkv.weight.grad.abs().sum() > 0   # the parameters are shared
+
+
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**63 - 1), draws=st.lists(st.tuples(st.integers(0, 2600), st.booleans()), min_size=1, max_size=6))
+def test_uniform_gives_torch_rands_numbers_and_state(seed, draws):
+    "dms::uniform_ is torch.rand from the same generator: the same numbers across MT19937's 624-word blocks, the same state after, between other draws."
+    ours, theirs = torch.Generator().manual_seed(seed), torch.Generator().manual_seed(seed)
+    for n, other in draws:
+        assert torch.equal(K.rand((n,), ours), torch.rand(n, generator=theirs))
+        if other: assert torch.equal(torch.randn(17, generator=ours), torch.randn(17, generator=theirs))
+    assert torch.equal(ours.get_state(), theirs.get_state())
+    assert torch.equal(K.rand((1, 75, 3, 512), ours), torch.rand(1, 75, 3, 512, generator=theirs))   # a 10 s tiny model's logits
+
+
+@needs_kernels
+def test_uniform_refuses_what_it_cannot_fill():
+    with pytest.raises(RuntimeError, match="contiguous float32 CPU tensor, got Double"):
+        torch.ops.dms.uniform_(torch.empty(4, dtype=torch.float64), None)
+    with pytest.raises(RuntimeError, match=r"\(not contiguous\)"):
+        torch.ops.dms.uniform_(torch.empty(4, 4).t(), None)
+
+
+@needs_kernels
+def test_sampler_noise_is_drawn_by_dms_uniform_with_torchs_tokens(cond, monkeypatch):
+    "The sampler's Gumbel noise comes from dms::uniform_ once built, and the tokens are those of torch.rand's noise, bit for bit."
+    torch.manual_seed(0); model = MotionGenerator(GeneratorConfig.tiny(text_dim=8, audio_dim=4)).eval()
+    kw = dict(steps=4, guidance_until=0.5, critic_until=0.5, **cond)
+    calls, orig = [], torch.ops.dms.uniform_
+    monkeypatch.setattr(torch.ops.dms, "uniform_", lambda out, g: calls.append(out.shape) or orig(out, g))
+    ours = [sample(model, 10, seed=s, **kw) for s in range(3)]
+    assert len(calls) == 3 * (4 + 3)                                                  # per sample: 4 code draws, 3 re-mask draws
+    monkeypatch.setattr(S, "rand", lambda shape, g: torch.rand(shape, generator=g))   # torch's own draws
+    for s, x in enumerate(ours): assert torch.equal(sample(model, 10, seed=s, **kw), x)

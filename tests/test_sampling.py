@@ -36,6 +36,14 @@ def test_determinism_bit_identical(model, cond, tmp_path):
 
 def test_sample_does_not_change_training_mode(model, cond):
     model.train(); sample(model, 6, steps=2, **cond); assert model.training; model.eval()
+    model.train(); model.audio_tcn.eval()                                         # a frozen part of a model in training
+    seen = []
+    hook = model.tok_emb.register_forward_pre_hook(lambda m, a: seen.append(m.training))
+    try: sample(model, 6, steps=2, kernels="aten", **cond)                      # torch's path runs the model itself
+    finally: hook.remove()
+    assert seen and not any(seen)                                                 # eval mode inside
+    assert model.training and not model.audio_tcn.training and model.tok_emb.training   # each module's own mode after
+    model.eval()
 
 
 @pytest.mark.parametrize("use_critic", [True, False])
