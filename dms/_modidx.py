@@ -591,6 +591,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                         'dms.ik.rest_offsets': ('ik.html#rest_offsets', 'dms/ik.py'),
                         'dms.ik.shortest_arc': ('ik.html#shortest_arc', 'dms/ik.py')},
             'dms.kernels': { 'dms.kernels._ninja_on_path': ('0_kernels.html#_ninja_on_path', 'dms/kernels.py'),
+                             'dms.kernels._uniform_agrees': ('0_kernels.html#_uniform_agrees', 'dms/kernels.py'),
                              'dms.kernels.fused_attention': ('0_kernels.html#fused_attention', 'dms/kernels.py'),
                              'dms.kernels.kernel_flags': ('0_kernels.html#kernel_flags', 'dms/kernels.py'),
                              'dms.kernels.kernel_name': ('0_kernels.html#kernel_name', 'dms/kernels.py'),

@@ -382,18 +382,28 @@ def fused_attention(q, k, v, mask=None):
     return torch.ops.dms.attention(q, k, v, mask, 1 / math.sqrt(E))
 
 # %% ../nbs/06_0_kernels.ipynb #5f87756d
+def _uniform_agrees() -> bool:
+    "Whether dms's op gives this torch's `torch.rand` numbers and state (checked once per process; a torch that draws otherwise gets its own)."
+    if "uniform_agrees" not in _STATE:
+        ours, theirs = torch.Generator().manual_seed(12345), torch.Generator().manual_seed(12345)
+        same = torch.equal(torch.ops.dms.uniform_(torch.empty(1500), ours), torch.rand(1500, generator=theirs))
+        _STATE["uniform_agrees"] = same and torch.equal(ours.get_state(), theirs.get_state())
+        if not _STATE["uniform_agrees"]:
+            get_logger("kernels").warning("dms's uniform_ does not match torch %s's torch.rand: the sampler draws with torch's", torch.__version__)
+    return _STATE["uniform_agrees"]
+
 def rand(shape, generator: torch.Generator | None = None) -> torch.Tensor:
     "`torch.rand(shape, generator=generator)` (float32, on the generator's device): the same numbers and the same generator state after, by dms's op where it is built (it never builds it)."
     shape = tuple(shape)
-    if (generator is None or generator.device.type == "cpu") and load_kernels(build=False):
+    if (generator is None or generator.device.type == "cpu") and load_kernels(build=False) and _uniform_agrees():
         return torch.ops.dms.uniform_(torch.empty(shape), generator)
     return torch.rand(shape, generator=generator, device=None if generator is None else generator.device)
 
 # %% ../nbs/06_0_kernels.ipynb #73ac8539
 def main(argv=None) -> int:
-    "Build the kernels if needed, check them against torch's attention and print one JSON line about them."
+    "Build the kernels if needed, check them against torch's attention and `torch.rand`, and print one JSON line about them."
     ap = argparse.ArgumentParser(prog="python -m dms.kernels", description="Build dms's compiled kernels (once per machine and "
-                                 "torch version) and check them against torch's attention.")
+                                 "torch version) and check them against torch's attention and torch.rand.")
     ap.add_argument("--rebuild", action="store_true", help="delete the built library and build it again, showing the compiler's output")
     a = ap.parse_args(argv)
     folder = cache_dir("kernels") / kernel_name()
@@ -405,6 +415,8 @@ def main(argv=None) -> int:
         q, k, v = (torch.randn(6, 4, 75, 16, generator=g) for _ in range(3))
         ref = torch.nn.functional.scaled_dot_product_attention(q, k, v).transpose(1, 2)
         res["max_abs_diff_vs_torch"] = float((fused_attention(q, k, v) - ref).abs().max())
+        ours, theirs = torch.Generator().manual_seed(0), torch.Generator().manual_seed(0)
+        res["rand_equals_torch"] = torch.equal(rand((5000,), ours), torch.rand(5000, generator=theirs))
     else: res["error"] = kernels_error()
     print(json.dumps(res))
     return 0 if ok else 1

@@ -157,3 +157,14 @@ def test_sampler_noise_is_drawn_by_dms_uniform_with_torchs_tokens(cond, monkeypa
     assert len(calls) == 3 * (4 + 3)                                                  # per sample: 4 code draws, 3 re-mask draws
     monkeypatch.setattr(S, "rand", lambda shape, g: torch.rand(shape, generator=g))   # torch's own draws
     for s, x in enumerate(ours): assert torch.equal(sample(model, 10, seed=s, **kw), x)
+
+
+@needs_kernels
+def test_rand_keeps_torchs_draws_where_the_op_disagrees(monkeypatch, caplog):
+    "A torch whose torch.rand maps its words otherwise than the op: rand notices once, warns, and draws with torch."
+    monkeypatch.delitem(K._STATE, "uniform_agrees", raising=False)
+    monkeypatch.setattr(torch.ops.dms, "uniform_", lambda out, g: out.fill_(0.5))     # an op that draws something else
+    g1, g2 = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
+    with caplog.at_level(logging.WARNING, logger="dms"):
+        assert torch.equal(K.rand((300,), g1), torch.rand(300, generator=g2))
+    assert K._STATE["uniform_agrees"] is False and "does not match" in caplog.text
