@@ -20,7 +20,7 @@ from .kernels import fused_attention, load_kernels, kernels_error, rand
 __all__ = ['CLOCKS', 'PROMPTS', 'STREAM_STEPS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops',
            'matmul_gflops', 'device_name', 'random_generator', 'bench_sampling', 'peak_rss_mb', 'joint_speed',
            'join_frames', 'bench_longform', 'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels',
-           'bench_attention', 'bench_noise', 'main']
+           'bench_attention', 'bench_noise', 'bench_block', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -530,8 +530,62 @@ def _add_noise(sub):
                        "the generators' states after are equal).")
     _kernel_options(p, bench_noise)
 
+def bench_block(config: str = "tiny", seconds: float = 10.0, steps: int = 24, repeats: int = 6, until: float = 1.0) -> dict:
+    """A `config` generator's masked sampling (random weights, text and audio, `steps` steps, guidance and critic for the
+    first `until` of them) through `kernels='fused'` with each block in one call (`dms::block_`) against the same copy
+    run sub-layer by sub-layer, alternating sample by sample in one process: the median ms, the speed-up, the efficiency
+    of each against the same-run matmul (`bench_sampling`'s measure, median and range) and whether the tokens agree."""
+    from dms.sampling import fused_copy
+    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
+    if not load_kernels(): raise ValueError(f"dms's compiled kernels could not be built: {kernels_error()}")
+    model, n, text, mask, audio = random_generator(config, seconds, 16, 1, 0)
+    kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=6.0, use_critic=True, guidance_until=until, critic_until=until)
+    blocks = fused_copy(model).blocks                                      # the copy the sampler decodes with
+    marks = [blk.__dict__.get("fused_weights") for blk in blocks]
+    def mode(one_op: bool):                                               # unmarked blocks take the sub-layer path
+        for blk, w in zip(blocks, marks):
+            if one_op and w is not None: blk.fused_weights = w
+            else: blk.__dict__.pop("fused_weights", None)
+    tokens = {}
+    for one_op in (False, True):
+        mode(one_op); tokens[one_op] = [sample(model, n, seed=s, kernels="fused", **kw) for s in range(3)]
+    with count_flops() as fl: sample(model, n, seed=0, kernels="aten", **kw)
+    cfg, prods = model.cfg, product_kernels("fused", model)
+    a, bm = torch.randn(2 * n * cfg.num_streams, cfg.dim), torch.randn(cfg.dim, cfg.ff_mult * cfg.dim)   # bench_sampling's reference
+    product = _product(a, bm, prods); product()
+    burst = max(5, math.ceil(25 / max(_median_ms(product, 3), 1e-3)))
+    times, effs = {"sub_layers": [], "one_op": []}, {"sub_layers": [], "one_op": []}
+    for r in range(int(repeats)):
+        for which in (("sub_layers", "one_op") if r % 2 == 0 else ("one_op", "sub_layers")):
+            mode(which == "one_op")
+            t = _median_ms(lambda: sample(model, n, seed=r, kernels="fused", **kw), 1)
+            times[which].append(t); effs[which].append(fl["flops"] / (t * 1e-3) / 1e9 / _matmul_rate(a, bm, burst, kernels=prods))
+    mode(True)
+    ms = {w: statistics.median(ts) for w, ts in times.items()}
+    return dict(bench="block", config=config, seconds=seconds, steps=steps, until=until, repeats=int(repeats), products=prods,
+                gflop=round(fl["flops"] / 1e9, 4), sub_layers_ms=round(ms["sub_layers"], 2), one_op_ms=round(ms["one_op"], 2),
+                speedup=round(ms["sub_layers"] / ms["one_op"], 3),
+                **{f"{w}_efficiency": round(statistics.median(e), 3) for w, e in effs.items()},
+                **{f"{w}_efficiency_range": [round(min(e), 3), round(max(e), 3)] for w, e in effs.items()},
+                same_tokens=all(torch.equal(x, y) for x, y in zip(tokens[False], tokens[True])),
+                threads=torch.get_num_threads(), device_name=device_name())
+
+def _add_block(sub):
+    p = sub.add_parser("block", help="the sampler with each generator block in one call against sub-layer by sub-layer",
+                       description="Sample from a random --config generator (10 s, text and audio) with kernels='fused', alternating "
+                       "sample by sample between each block in one call (dms::block_) and the same copy sub-layer by sub-layer. "
+                       "Prints one JSON line: the median ms of each, the speed-up, each one's efficiency against the same-run "
+                       "matmul (as `sampling` measures it), and same_tokens.")
+    p.add_argument("--config", default="tiny", help="generator preset: " + ", ".join([*GENERATOR_PRESETS, *PRESET_ALIASES]))
+    p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (30 fps, 4 frames a token)")
+    p.add_argument("--steps", type=int, default=24, help="decoding steps")
+    p.add_argument("--until", type=float, default=1.0, help="guidance and critic for this first fraction of the steps")
+    p.add_argument("--repeats", type=int, default=6, help="timed samples of each")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.set_defaults(func=lambda a: bench_block(a.config, a.seconds, a.steps, a.repeats, a.until))
+
 BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards, _add_kernels, _add_attention,
-              _add_noise]   # append a function(subparsers) to add a benchmark
+              _add_noise, _add_block]   # append a function(subparsers) to add a benchmark
 
 def main(argv=None) -> dict:
     "Entry point of `python -m dms.bench`."

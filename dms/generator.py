@@ -465,19 +465,45 @@ def pack_linears(model: nn.Module) -> nn.Module:
                 mod.forward = functools.partial(apply_linear, mod)      # module calls take the packed product too
         if isinstance(net, MotionGenerator):                             # and its logits head, one product per stream
             net.head_packed = [torch.ops.mkldnn._reorder_linear_weight(w.detach(), None) for w in net.head_w]
+        for blk in net.modules():                                        # a block fuse_attention marked: its products in run order
+            if isinstance(blk, Block) and "fused_weights" in blk.__dict__: blk.fused_packed = [lin.packed for lin in _block_linears(blk)]
     return net
 
 def fuse_attention(model: nn.Module) -> nn.Module:
     """A copy of `model` for inference on the CPU whose attention modules (each module with `heads` and an `out`
     projection: `SelfAttention`, `CrossAttention`, the benchmark's causal blocks) run through dms's compiled kernel in
-    `attend`, where their head width is one it is built for (`dms.kernels.HEAD_WIDTHS`). The copy shares the parameters;
-    `pack_linears(fuse_attention(model))` packs its products too (`dms.sampling.fused_copy` does)."""
+    `attend`, where their head width is one it is built for (`dms.kernels.HEAD_WIDTHS`); a generator `Block` whose
+    attention is all marked so runs whole in `dms::block_` while its products stay unpacked (`_block_infer`). The copy
+    shares the parameters; `pack_linears(fuse_attention(model))` packs its products too (`dms.sampling.fused_copy` does
+    where oneDNN pays, and the blocks then run sub-layer by sub-layer)."""
     if not load_kernels(): raise RuntimeError(f"fuse_attention needs dms's compiled kernels, which could not be built here: {kernels_error()}")
     net = _inference_copy(model)
     for mod in net.modules():
         heads, out = getattr(mod, "heads", None), getattr(mod, "out", None)
         if isinstance(heads, int) and isinstance(out, nn.Linear) and out.in_features // heads in HEAD_WIDTHS: mod.fused = True
+    for blk in net.modules():
+        if isinstance(blk, Block) and _block_fusable(blk): blk.fused_weights = _block_weights(blk)
     return net
+
+def _block_fusable(blk) -> bool:
+    "Whether `dms::block_` can run `blk`: all its attention marked for the kernel, one layer-norm epsilon, float32 CPU weights."
+    atts, norms = [a for a in (blk.spatial, blk.temporal, blk.cross) if a is not None], [m for m in (blk.n1, blk.n2, blk.n3, blk.n4) if m is not None]
+    p = blk.n2.weight
+    return (all(a.__dict__.get("fused") for a in atts) and len({m.eps for m in norms}) == 1 and p.dtype == torch.float32
+            and p.device.type == "cpu" and isinstance(blk.ff[1], nn.GELU) and blk.ff[1].approximate == "none")
+
+def _block_linears(blk) -> list:
+    "`blk`'s `nn.Linear` products in the order `dms::block_` runs them."
+    atts = [] if blk.spatial is None else [blk.spatial.qkv, blk.spatial.out]
+    return atts + [blk.temporal.qkv, blk.temporal.out, blk.cross.q, blk.cross.out, blk.ff[0], blk.ff[3]]
+
+def _block_weights(blk) -> list:
+    "`blk`'s tensors in `dms::block_`'s order: the parameters themselves, so that copies of the model share them."
+    w = [] if blk.spatial is None else [blk.n1.weight, blk.n1.bias, blk.spatial.qkv.weight, blk.spatial.out.weight, blk.spatial.out.bias]
+    w += [blk.n2.weight, blk.n2.bias, blk.temporal.qkv.weight, blk.temporal.out.weight, blk.temporal.out.bias,
+          blk.n3.weight, blk.n3.bias, blk.cross.q.weight, blk.cross.out.weight, blk.cross.out.bias,
+          blk.n4.weight, blk.n4.bias, blk.ff[0].weight, blk.ff[0].bias, blk.ff[3].weight, blk.ff[3].bias]
+    return w
 
 def _mha(att, x, key_mask=None):
     "`SelfAttention.forward` in eval mode with views instead of einops patterns (same numbers)."
@@ -487,6 +513,10 @@ def _mha(att, x, key_mask=None):
 
 def _block_infer(blk, x, kv, key_mask, film):
     "`Block.forward` in eval mode: FiLM terms given, `key_mask (b k, 1, 1, n)` or None (no padding)."
+    w, packed = blk.__dict__.get("fused_weights"), blk.__dict__.get("fused_packed", [])
+    if w is not None and bool(packed) == ("packed" in blk.ff[0].__dict__):   # marked by fuse_attention (and pack_linears): one op
+        scale, shift = (None, None) if film is None else film
+        return torch.ops.dms.block_(x, w, packed, *kv, key_mask, scale, shift, blk.temporal.heads, blk.n2.eps)
     b, k, n, d = x.shape
     if blk.spatial is not None:
         h = _ln(blk.n1, x).permute(0, 2, 1, 3).reshape(b * n, k, d)

@@ -11,7 +11,7 @@ import torch
 from .core import cache_dir, get_logger
 
 # %% auto #0
-__all__ = ['ATTENTION_SRC', 'UNIFORM_SRC', 'SOURCES', 'HEAD_WIDTHS', 'kernel_flags', 'kernel_name', 'load_kernels',
+__all__ = ['ATTENTION_SRC', 'UNIFORM_SRC', 'BLOCK_SRC', 'SOURCES', 'HEAD_WIDTHS', 'kernel_flags', 'kernel_name', 'load_kernels',
            'kernels_error', 'fused_attention', 'rand', 'main']
 
 # %% ../nbs/06_0_kernels.ipynb #dddffbb4
@@ -304,7 +304,170 @@ TORCH_LIBRARY_FRAGMENT(dms, lib) {
 }
 """
 
-SOURCES = {"attention.cpp": ATTENTION_SRC, "uniform.cpp": UNIFORM_SRC}   # the files of the one library
+# %% ../nbs/06_0_kernels.ipynb #80e4f215
+# The third source: `torch.ops.dms.block_(x, w, ...)`, one generator block in place.
+BLOCK_SRC = r"""// One block of dms's generator in eval mode, in place on x (b, k, n, d): attention across the k parts of each time
+// step, along the n steps of each part, to the text; FiLM; the feed-forward; each pre-norm and residual. Products by
+// torch (at::mm and at::addmm, or oneDNN's op on weights packed for it), attention by dms's kernel, layer norms, GELU
+// and sums by loops over torch's vector routines. With two or more threads and as many samples, whole samples run side
+// by side, one per thread.
+#include <ATen/ATen.h>
+#include <ATen/Parallel.h>
+#include <ATen/cpu/vec/functional.h>
+#include <ATen/cpu/vec/vec.h>
+#include <ATen/native/cpu/Gelu.h>
+#include <ATen/native/cpu/moments_utils.h>
+#include <ATen/core/dispatch/Dispatcher.h>
+#include <torch/library.h>
+
+at::Tensor attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, const c10::optional<at::Tensor>& mask,
+                     double scale);   // attention.cpp
+
+namespace {
+using Vec = at::vec::Vectorized<float>;
+using Opt = c10::optional<at::Tensor>;
+
+// Y[to(r)] = layer_norm(X[r]) for the rows r of X (rows, d): torch's moments, then x * rstd - mean * rstd, times gamma, plus beta.
+template <typename To>
+void layer_norm_rows(const float* X, float* Y, const float* g, const float* bt, int64_t rows, int64_t d, float eps, To to) {
+  at::parallel_for(0, rows, std::max<int64_t>(1, 32768 / d), [&](int64_t r0, int64_t r1) {
+    for (int64_t r = r0; r < r1; ++r) {
+      const float* x = X + r * d;
+      auto [mean, var] = at::native::RowwiseMoments(x, d);
+      const float scale = 1.f / std::sqrt(std::max(var, 0.f) + eps), shift = -scale * mean;
+      at::vec::map3<float>([scale, shift](Vec xv, Vec gv, Vec bv) { return (xv * Vec(scale) + Vec(shift)) * gv + bv; },
+                           Y + to(r) * d, x, g, bt, d);
+    }
+  });
+}
+
+// X[r] += O[from(r)] for the rows r of X (rows, d)
+template <typename From>
+void add_rows(float* X, const float* O, int64_t rows, int64_t d, From from) {
+  at::parallel_for(0, rows, std::max<int64_t>(1, 32768 / d), [&](int64_t r0, int64_t r1) {
+    for (int64_t r = r0; r < r1; ++r) {
+      float* x = X + r * d;
+      const float* o = O + from(r) * d;
+      int64_t j = 0;
+      for (; j + Vec::size() <= d; j += Vec::size()) (Vec::loadu(x + j) + Vec::loadu(o + j)).store(x + j);
+      for (; j < d; ++j) x[j] += o[j];
+    }
+  });
+}
+
+void gelu_(float* H, int64_t numel) {
+  at::parallel_for(0, numel, 32768, [&](int64_t i0, int64_t i1) {
+    int64_t i = i0;
+    for (; i + Vec::size() <= i1; i += Vec::size()) at::native::vectorized_gelu(Vec::loadu(H + i)).store(H + i);
+    for (; i < i1; ++i) H[i] = at::native::scalar_gelu(H[i]);
+  });
+}
+
+struct Same { int64_t operator()(int64_t r) const { return r; } };
+
+// x W^T + bias (GELU after if gelu) by oneDNN on a weight packed for it: torch's mkldnn::_linear_pointwise, as dms.generator calls it
+at::Tensor packed_linear(const at::Tensor& x, const at::Tensor& packed, const at::Tensor& bias, bool gelu) {
+  static const c10::OperatorHandle op = c10::Dispatcher::singleton().findSchemaOrThrow("mkldnn::_linear_pointwise", "");
+  std::vector<c10::IValue> stack{x, packed, bias.defined() ? c10::IValue(bias) : c10::IValue(), std::string(gelu ? "gelu" : "none"),
+                                 c10::List<c10::optional<at::Scalar>>(), std::string(gelu ? "none" : "")};
+  op.callBoxed(&stack);
+  return stack[0].toTensor();
+}
+
+// one block over all of x, each call splitting its own work across the threads
+void block_all(at::Tensor x, const std::vector<at::Tensor>& w, const std::vector<at::Tensor>& pk, const at::Tensor& ck, const at::Tensor& cv, const Opt& cm,
+               const Opt& key_mask, const Opt& film_scale, const Opt& film_shift, int64_t H, float eps) {
+  const int64_t b = x.size(0), K = x.size(1), n = x.size(2), d = x.size(3), R = b * K * n, E = d / H;
+  const double scale = 1.0 / std::sqrt((double)E);
+  float* X = x.data_ptr<float>();
+  auto h = at::empty({R, d}, x.options());
+  float* Hp = h.data_ptr<float>();
+  size_t i = 0;
+  auto next = [&]() -> const at::Tensor& { return w[i++]; };
+  size_t j = 0;   // the products in order, each by oneDNN where pk holds its packed weight
+  auto linear = [&](const at::Tensor& in, const at::Tensor& weight, const at::Tensor* bias, bool gelu) {
+    if (!pk.empty()) return packed_linear(in, pk[j++], bias ? *bias : at::Tensor(), gelu);
+    auto y = bias ? at::addmm(*bias, in, weight.t()) : at::mm(in, weight.t());
+    if (gelu) gelu_(y.data_ptr<float>(), y.numel());
+    return y;
+  };
+  auto norm = [&]() { const auto &g = next(), &bt = next(); layer_norm_rows(X, Hp, g.data_ptr<float>(), bt.data_ptr<float>(), R, d, eps, Same()); };
+  if (w.size() == 21) {   // across the parts: rows in (b, n, k) order
+    auto to = [=](int64_t r) { const int64_t bi = r / (K * n), ki = (r / n) % K, ni = r % n; return (bi * n + ni) * K + ki; };
+    const auto &g = next(), &bt = next(), &wqkv = next(), &wo = next(), &bo = next();
+    layer_norm_rows(X, Hp, g.data_ptr<float>(), bt.data_ptr<float>(), R, d, eps, to);
+    auto qkv = linear(h, wqkv, nullptr, false).view({b * n, K, 3, H, E}).permute({2, 0, 3, 1, 4});
+    auto o = linear(attention(qkv[0], qkv[1], qkv[2], c10::nullopt, scale).view({R, d}), wo, &bo, false);
+    add_rows(X, o.data_ptr<float>(), R, d, to);
+  }
+  {   // along time
+    norm();
+    const auto &wqkv = next(), &wo = next(), &bo = next();
+    auto qkv = linear(h, wqkv, nullptr, false).view({b * K, n, 3, H, E}).permute({2, 0, 3, 1, 4});
+    auto o = linear(attention(qkv[0], qkv[1], qkv[2], key_mask, scale).view({R, d}), wo, &bo, false);
+    add_rows(X, o.data_ptr<float>(), R, d, Same());
+  }
+  {   // to the text
+    norm();
+    const auto &wq = next(), &wo = next(), &bo = next();
+    auto q = linear(h, wq, nullptr, false).view({b * K, n, H, E}).transpose(1, 2);
+    auto o = linear(attention(q, ck, cv, cm, scale).view({R, d}), wo, &bo, false);
+    add_rows(X, o.data_ptr<float>(), R, d, Same());
+  }
+  if (film_scale.has_value() && film_scale->defined()) x.mul_(*film_scale).add_(*film_shift);
+  {   // the feed-forward
+    norm();
+    const auto &w1 = next(), &b1 = next(), &w2 = next(), &b2 = next();
+    auto o = linear(linear(h, w1, &b1, true), w2, &b2, false);
+    add_rows(X, o.data_ptr<float>(), R, d, Same());
+  }
+}
+
+Opt rows_of(const Opt& t, int64_t i, int64_t per) {   // sample i's rows of a tensor batched by (b k) or by b
+  if (!t.has_value() || !t->defined() || t->size(0) == 1) return t;
+  return t->narrow(0, i * per, per);
+}
+}  // namespace
+
+// w: n1 weight and bias, spatial qkv weight, out weight and bias (only with attention across the parts); n2, temporal
+// qkv, out weight and bias; n3, cross q weight, out weight and bias; n4, ff weight 1, bias 1, weight 2, bias 2.
+// ck, cv (b k or 1, h, m, e) and cm (b k or 1, 1, 1, m) the text's keys, values and mask; key_mask (b k, 1, 1, n) or
+// None; film_scale and film_shift broadcastable to x, or None. packed: empty, or the weights of the 8 products (6 without
+// attention across the parts) in the order they run, packed for oneDNN (torch.ops.mkldnn._reorder_linear_weight).
+at::Tensor block_(at::Tensor x, std::vector<at::Tensor> w, std::vector<at::Tensor> packed, const at::Tensor& ck, const at::Tensor& cv, const Opt& cm,
+                  const Opt& key_mask, const Opt& film_scale, const Opt& film_shift, int64_t heads, double eps) {
+  TORCH_CHECK(x.dim() == 4 && x.is_contiguous() && x.scalar_type() == at::kFloat && x.device().is_cpu(),
+              "dms::block_: x must be a contiguous (b, k, n, d) float32 CPU tensor");
+  TORCH_CHECK(w.size() == 21 || w.size() == 16, "dms::block_: w must hold 21 tensors (16 without attention across the parts), got ", w.size());
+  for (const auto& t : w)
+    TORCH_CHECK(t.is_contiguous() && t.scalar_type() == at::kFloat && t.device().is_cpu(), "dms::block_: weights must be contiguous float32 CPU tensors");
+  TORCH_CHECK(packed.empty() || packed.size() == (w.size() == 21 ? 8u : 6u), "dms::block_: packed must be empty or hold ",
+              w.size() == 21 ? 8 : 6, " weights, got ", packed.size());
+  TORCH_CHECK(heads > 0 && x.size(3) % heads == 0, "dms::block_: heads (", heads, ") must divide the width ", x.size(3));
+  const int64_t b = x.size(0), K = x.size(1), T = at::get_num_threads();
+  const float e = (float)eps;
+  if (b < 2 || T < 2 || at::in_parallel_region() || (b % T != 0 && b < 4 * T)) {
+    block_all(x, w, packed, ck, cv, cm, key_mask, film_scale, film_shift, heads, e);
+    return x;
+  }
+  const bool inference = c10::InferenceMode::is_enabled();   // the threads take the caller's mode
+  at::parallel_for(0, b, 1, [&](int64_t s0, int64_t s1) {
+    c10::InferenceMode guard(inference);
+    for (int64_t s = s0; s < s1; ++s)
+      block_all(x.narrow(0, s, 1), w, packed, ck.size(0) == 1 ? ck : ck.narrow(0, s * K, K), cv.size(0) == 1 ? cv : cv.narrow(0, s * K, K),
+                rows_of(cm, s, K), rows_of(key_mask, s, K), rows_of(film_scale, s, 1), rows_of(film_shift, s, 1), heads, e);
+  });
+  return x;
+}
+
+TORCH_LIBRARY_FRAGMENT(dms, lib) {
+  lib.def("block_(Tensor(a!) x, Tensor[] w, Tensor[] packed, Tensor ck, Tensor cv, Tensor? cm, Tensor? key_mask, Tensor? film_scale, "
+          "Tensor? film_shift, int heads, float eps) -> Tensor(a!)");
+  lib.impl("block_", block_);
+}
+"""
+
+SOURCES = {"attention.cpp": ATTENTION_SRC, "uniform.cpp": UNIFORM_SRC, "block.cpp": BLOCK_SRC}   # the files of the one library
 
 # %% ../nbs/06_0_kernels.ipynb #866632c2
 _ISA_FLAGS = {"AVX512": ["-mavx512f", "-mavx512bw", "-mavx512dq", "-mavx512vl", "-mavx2", "-mfma"],
@@ -313,8 +476,9 @@ _ISA_FLAGS = {"AVX512": ["-mavx512f", "-mavx512bw", "-mavx512dq", "-mavx512vl", 
 def kernel_flags(capability: str | None = None) -> list[str]:
     "The C++ compiler's flags for the kernels, by torch's CPU capability (`'AVX512'`, `'AVX2'`, ...; default: this CPU's)."
     cap = (capability or torch.backends.cpu.get_cpu_capability()).upper()
-    isa = next((flags for name, flags in _ISA_FLAGS.items() if cap.startswith(name)), [])
-    return ["-O3", "-std=c++17", "-fopenmp", *isa]
+    name = next((name for name in _ISA_FLAGS if cap.startswith(name)), "DEFAULT")
+    vec = [f"-DCPU_CAPABILITY={name}"] + ([f"-DCPU_CAPABILITY_{name}"] if name != "DEFAULT" else [])   # torch's vector headers for that set
+    return ["-O3", "-std=c++17", "-fopenmp", *vec, *_ISA_FLAGS.get(name, [])]
 
 @functools.lru_cache(maxsize=None)   # 'auto' asks for it on every sample until the kernels are built
 def kernel_name(capability: str | None = None) -> str:

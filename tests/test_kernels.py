@@ -1,4 +1,4 @@
-"dms's compiled kernels (dms.kernels): the attention and the sampler's kernels='fused' path that uses it, and torch.rand's numbers drawn fast."
+"dms's compiled kernels (dms.kernels): the attention, a whole generator block, the sampler's kernels='fused' path that uses them, and torch.rand's numbers drawn fast."
 import logging, math, shutil
 import pytest
 import torch
@@ -93,13 +93,14 @@ def test_fused_kernels_run_every_attention_and_keep_the_tokens(cfg, cond, monkey
     "'auto' takes 'fused' once the kernels are built: every attention of every pass runs dms's kernel, the tokens as torch's."
     torch.manual_seed(0); model = MotionGenerator(cfg).eval()
     assert S.resolve_kernels(S.SampleConfig(), model) == "fused"
-    calls, orig = [], torch.ops.dms.attention
+    calls, blocks, orig, orig_block = [], [], torch.ops.dms.attention, torch.ops.dms.block_
     monkeypatch.setattr(torch.ops.dms, "attention", lambda *a: calls.append(a[0].shape) or orig(*a))
+    monkeypatch.setattr(torch.ops.dms, "block_", lambda *a: blocks.append(a[0].shape) or orig_block(*a))
     kw = dict(steps=4, guidance_until=0.5, critic_until=0.5, **cond)
     ref = [sample(model, 10, seed=s, kernels="aten", **kw) for s in range(3)]
-    assert not calls                                                                  # torch's path calls it never
+    assert not calls and not blocks                                                   # torch's path calls neither
     out = [sample(model, 10, seed=s, **kw) for s in range(3)]
-    assert len(calls) == 3 * 6 * 3 * cfg.depth                                        # samples x passes x attentions x blocks
+    assert len(blocks) == 3 * 6 * cfg.depth and not calls                             # samples x passes x blocks, each one op
     same = [torch.equal(a, b) for a, b in zip(out, ref)]
     agree = min((a == b).float().mean().item() for a, b in zip(out, ref))
     assert agree >= 0.9, same                                                         # equal in every run so far; sums in another order
@@ -168,3 +169,77 @@ def test_rand_keeps_torchs_draws_where_the_op_disagrees(monkeypatch, caplog):
     with caplog.at_level(logging.WARNING, logger="dms"):
         assert torch.equal(K.rand((300,), g1), torch.rand(300, generator=g2))
     assert K._STATE["uniform_agrees"] is False and "does not match" in caplog.text
+
+
+def _block_inputs(cfg, b, seed, masked):
+    "A random eval-mode generator of `cfg`, its marked copy, and one block's inputs for a batch of `b` (text, audio, maybe padding)."
+    torch.manual_seed(seed)
+    model = MotionGenerator(cfg).eval()
+    with torch.no_grad():
+        for blk in model.blocks:                                                    # FiLM starts at zero: give it a say
+            if blk.film is not None: blk.film.weight.normal_(0, 0.1); blk.film.bias.normal_(0, 0.1)
+    g = torch.Generator().manual_seed(seed)
+    n, K = 9, cfg.num_streams
+    text, tmask = torch.randn(b, 5, cfg.text_dim, generator=g), torch.rand(b, 5, generator=g) > 0.3
+    audio = torch.randn(b, 4 * n, cfg.audio_dim, generator=g)
+    x = torch.randn(b, K, n, cfg.dim, generator=g)
+    key_mask = (torch.rand(b * K, 1, 1, n, generator=g) > 0.2) if masked else None
+    return model, fuse_attention(model), x, key_mask, (text, tmask, audio)
+
+
+@needs_kernels
+@pytest.mark.parametrize("spatial", [True, False])
+@pytest.mark.parametrize("b,masked,seed,packed", [(1, False, 0, False), (2, True, 1, False), (4, False, 2, True), (3, True, 3, True)])
+def test_block_op_equals_the_python_block(spatial, b, masked, seed, packed):
+    "dms::block_ gives the sub-layer path's numbers (to float rounding) for each block, batch, key mask, FiLM or not, products packed or not, 1 or 2 threads."
+    if packed and not torch.backends.mkldnn.is_available(): pytest.skip("this torch has no oneDNN")
+    cfg = GeneratorConfig.tiny(codebook_sizes=(16, 16, 16), text_dim=8, audio_dim=4, film_every=2, spatial=spatial)
+    model, fused, x, key_mask, (text, tmask, audio) = _block_inputs(cfg, b, seed, masked)
+    if packed: model, fused = S.pack_linears(model), S.pack_linears(fused)     # oneDNN's products on both sides
+    threads = torch.get_num_threads()
+    with torch.inference_mode():
+        ctx = model.condition(x.shape[2], b, text, tmask, audio)
+        films = model.film_terms(ctx)
+        for i, (blk, fblk) in enumerate(zip(model.blocks, fused.blocks)):
+            assert len(fblk.fused_weights) == (21 if spatial else 16) and "fused_weights" not in blk.__dict__
+            assert len(fblk.__dict__.get("fused_packed", [])) == ((8 if spatial else 6) if packed else 0)
+            valid = torch.ones(b, x.shape[2], dtype=torch.bool) if key_mask is None else key_mask.view(b, -1, x.shape[2])[:, 0]
+            ref = G._block_infer(blk, x.clone(), ctx.kv[i], key_mask, films[i])
+            if key_mask is None and not packed: assert torch.allclose(blk(x.clone(), ctx.kv[i], valid, ctx.audio), ref, atol=1e-5)
+            outs = []
+            for t in (1, 2):
+                torch.set_num_threads(t)
+                try: outs.append(G._block_infer(fblk, x.clone(), ctx.kv[i], key_mask, films[i]))
+                finally: torch.set_num_threads(threads)
+            for out in outs: assert torch.allclose(out, ref, atol=1e-5, rtol=1e-5), float((out - ref).abs().max())
+            assert torch.allclose(outs[0], outs[1], atol=1e-6)                      # samples side by side or not
+            assert films[i] is None or not torch.allclose(G._block_infer(fblk, x.clone(), ctx.kv[i], key_mask, None), ref, atol=1e-3)
+
+
+@needs_kernels
+def test_block_op_runs_only_where_it_can(monkeypatch):
+    "A block whose packed products the op was not given keeps the sub-layer path; bad inputs are refused with what was expected."
+    cfg = GeneratorConfig.tiny(codebook_sizes=(16, 16, 16), text_dim=8, audio_dim=4)
+    model, fused, x, _, (text, tmask, audio) = _block_inputs(cfg, 2, 0, False)
+    packed = S.pack_linears(fused) if torch.backends.mkldnn.is_available() else None
+    if packed is not None: del packed.blocks[0].__dict__["fused_packed"]          # products packed, the op not told: sub-layers
+    blk = fused.blocks[0]
+    with torch.inference_mode():
+        ctx = model.condition(x.shape[2], 2, text, tmask, audio)
+        if packed is not None:
+            calls, orig = [], torch.ops.dms.block_
+            monkeypatch.setattr(torch.ops.dms, "block_", lambda *a: calls.append(1) or orig(*a))
+            G._block_infer(packed.blocks[0], x.clone(), ctx.kv[0], None, None)
+            assert not calls
+            monkeypatch.setattr(torch.ops.dms, "block_", orig)
+        w = blk.fused_weights
+        with pytest.raises(RuntimeError, match="contiguous"):
+            torch.ops.dms.block_(x.transpose(1, 2), w, [], *ctx.kv[0], None, None, None, 4, 1e-5)
+        with pytest.raises(RuntimeError, match="21 tensors"):
+            torch.ops.dms.block_(x.clone(), w[:-1], [], *ctx.kv[0], None, None, None, 4, 1e-5)
+        with pytest.raises(RuntimeError, match="must divide"):
+            torch.ops.dms.block_(x.clone(), w, [], *ctx.kv[0], None, None, None, 5, 1e-5)
+    off = MotionGenerator(GeneratorConfig.tiny(text_dim=8, audio_dim=4, codebook_sizes=(16, 16, 16))).eval()
+    off.blocks[0].n3.eps = 1e-6                                                     # norms that differ: not one op
+    marked = fuse_attention(off)
+    assert "fused_weights" not in marked.blocks[0].__dict__ and "fused_weights" in marked.blocks[1].__dict__
