@@ -80,6 +80,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                            'dms.bench._median_ms': ('bench.html#_median_ms', 'dms/bench.py'),
                            'dms.bench._pipeline_options': ('bench.html#_pipeline_options', 'dms/bench.py'),
                            'dms.bench._product': ('bench.html#_product', 'dms/bench.py'),
+                           'dms.bench._reference_product': ('bench.html#_reference_product', 'dms/bench.py'),
                            'dms.bench._sync': ('bench.html#_sync', 'dms/bench.py'),
                            'dms.bench.ar_sample': ('bench.html#ar_sample', 'dms/bench.py'),
                            'dms.bench.bench_attention': ('bench.html#bench_attention', 'dms/bench.py'),

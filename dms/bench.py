@@ -119,6 +119,14 @@ def _matmul_rate(a, b, repeats: int, clock: str = "wall", device="cpu", kernels:
     "GFLOP/s of `a @ b` (median of `repeats` runs) by `kernels`."
     return 2 * a.shape[0] * a.shape[1] * b.shape[1] / (_median_ms(_product(a, b, kernels), repeats, clock, device) * 1e-3) / 1e9
 
+def _reference_product(cfg, rows: int, kernels: str, dtype=torch.float32, clock: str = "wall", device="cpu"):
+    """The efficiency reference of a sampling benchmark: the FF layer's product `(rows, d) @ (d, ff_mult d)` of `cfg` by
+    `kernels`, as `(a, b, burst)`, warm, with `burst` the number of calls that take at least 25 ms."""
+    a = torch.randn(rows, cfg.dim, dtype=dtype, device=device)
+    b = torch.randn(cfg.dim, cfg.ff_mult * cfg.dim, dtype=dtype, device=device)
+    product = _product(a, b, kernels); product(); _sync(device)
+    return a, b, max(5, math.ceil(25 / max(_median_ms(product, 3, clock, device), 1e-3)))
+
 def matmul_gflops(m: int, k: int, n: int, repeats: int = 20, dtype=torch.float32, clock: str = "wall", device="cpu",
                   kernels: str = "aten") -> float:
     "GFLOP/s of `(m, k) @ (k, n)` on `device` by `kernels` ('aten' or 'onednn'; median of `repeats` runs after a warm-up)."
@@ -187,10 +195,7 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     # Each timed sample is followed by a burst of the reference matmul (the FF layer's shape over the guided batch),
     # so each efficiency ratio compares two measurements taken under the same load; the median ratio is reported.
     rows = (2 if guidance else 1) * batch * n * cfg.num_streams
-    mdt = torch.bfloat16 if bf16 else torch.float32
-    a, bm = torch.randn(rows, cfg.dim, dtype=mdt, device=dev), torch.randn(cfg.dim, cfg.ff_mult * cfg.dim, dtype=mdt, device=dev)
-    product = _product(a, bm, prods); product(); _sync(dev)             # by the sampler's own kernels
-    burst = max(5, math.ceil(25 / max(_median_ms(product, 3, clock, dev), 1e-3)))   # >= 25 ms of them
+    a, bm, burst = _reference_product(cfg, rows, prods, torch.bfloat16 if bf16 else torch.float32, clock, dev)   # by the sampler's own kernels
     times, rates = [], []
     for _ in range(repeats):
         times.append(_median_ms(run, 1, clock, dev))
@@ -490,11 +495,11 @@ def bench_attention(config: str = "tiny", seconds: float = 10.0, text_len: int =
     return dict(bench="attention", config=config, seconds=seconds, repeats=int(repeats), **res,
                 threads=torch.get_num_threads(), device_name=device_name())
 
-def _kernel_options(p, bench):
+def _kernel_options(p, bench, repeats: int = 50, repeats_help: str = "timed calls of each (in runs of 10)"):
     "The options of the benchmarks that time one of dms's kernels against torch's on a generator's shapes, run by `bench`."
     p.add_argument("--config", default="tiny", help="generator preset: " + ", ".join([*GENERATOR_PRESETS, *PRESET_ALIASES]))
     p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (30 fps, 4 frames a token)")
-    p.add_argument("--repeats", type=int, default=50, help="timed calls of each (in runs of 10)")
+    p.add_argument("--repeats", type=int, default=repeats, help=repeats_help)
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.set_defaults(func=lambda a: bench(a.config, a.seconds, repeats=a.repeats))
 
@@ -550,10 +555,8 @@ def bench_block(config: str = "tiny", seconds: float = 10.0, steps: int = 24, re
     for one_op in (False, True):
         mode(one_op); tokens[one_op] = [sample(model, n, seed=s, kernels="fused", **kw) for s in range(3)]
     with count_flops() as fl: sample(model, n, seed=0, kernels="aten", **kw)
-    cfg, prods = model.cfg, product_kernels("fused", model)
-    a, bm = torch.randn(2 * n * cfg.num_streams, cfg.dim), torch.randn(cfg.dim, cfg.ff_mult * cfg.dim)   # bench_sampling's reference
-    product = _product(a, bm, prods); product()
-    burst = max(5, math.ceil(25 / max(_median_ms(product, 3), 1e-3)))
+    prods = product_kernels("fused", model)
+    a, bm, burst = _reference_product(model.cfg, 2 * n * model.cfg.num_streams, prods)   # bench_sampling's reference
     times, effs = {"sub_layers": [], "one_op": []}, {"sub_layers": [], "one_op": []}
     for r in range(int(repeats)):
         for which in (("sub_layers", "one_op") if r % 2 == 0 else ("one_op", "sub_layers")):
@@ -576,12 +579,9 @@ def _add_block(sub):
                        "sample by sample between each block in one call (dms::block_) and the same copy sub-layer by sub-layer. "
                        "Prints one JSON line: the median ms of each, the speed-up, each one's efficiency against the same-run "
                        "matmul (as `sampling` measures it), and same_tokens.")
-    p.add_argument("--config", default="tiny", help="generator preset: " + ", ".join([*GENERATOR_PRESETS, *PRESET_ALIASES]))
-    p.add_argument("--seconds", type=float, default=10.0, help="seconds of motion (30 fps, 4 frames a token)")
+    _kernel_options(p, bench_block, repeats=6, repeats_help="timed samples of each")
     p.add_argument("--steps", type=int, default=24, help="decoding steps")
     p.add_argument("--until", type=float, default=1.0, help="guidance and critic for this first fraction of the steps")
-    p.add_argument("--repeats", type=int, default=6, help="timed samples of each")
-    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.set_defaults(func=lambda a: bench_block(a.config, a.seconds, a.steps, a.repeats, a.until))
 
 BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards, _add_kernels, _add_attention,

@@ -423,7 +423,7 @@ void block_all(at::Tensor x, const std::vector<at::Tensor>& w, const std::vector
   }
 }
 
-Opt rows_of(const Opt& t, int64_t i, int64_t per) {   // sample i's rows of a tensor batched by (b k) or by b
+Opt rows_of(const Opt& t, int64_t i, int64_t per) {   // sample i's rows of a tensor batched by (b k) or by b (or by 1: all)
   if (!t.has_value() || !t->defined() || t->size(0) == 1) return t;
   return t->narrow(0, i * per, per);
 }
@@ -454,8 +454,8 @@ at::Tensor block_(at::Tensor x, std::vector<at::Tensor> w, std::vector<at::Tenso
   at::parallel_for(0, b, 1, [&](int64_t s0, int64_t s1) {
     c10::InferenceMode guard(inference);
     for (int64_t s = s0; s < s1; ++s)
-      block_all(x.narrow(0, s, 1), w, packed, ck.size(0) == 1 ? ck : ck.narrow(0, s * K, K), cv.size(0) == 1 ? cv : cv.narrow(0, s * K, K),
-                rows_of(cm, s, K), rows_of(key_mask, s, K), rows_of(film_scale, s, 1), rows_of(film_shift, s, 1), heads, e);
+      block_all(x.narrow(0, s, 1), w, packed, *rows_of(ck, s, K), *rows_of(cv, s, K), rows_of(cm, s, K),
+                rows_of(key_mask, s, K), rows_of(film_scale, s, 1), rows_of(film_shift, s, 1), heads, e);
   });
   return x;
 }
