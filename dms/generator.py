@@ -17,10 +17,11 @@ from .core import check_tensor, get_logger, module_device
 from .kernels import HEAD_WIDTHS, load_kernels, kernels_error
 
 # %% auto #0
-__all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'GeneratorConfig', 'generator_config', 'sinusoid', 'attend',
-           'SelfAttention', 'CrossAttention', 'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text', 'Context',
-           'MotionGenerator', 'apply_linear', 'pack_linears', 'fuse_attention', 'head_logits', 'infer_trunk',
-           'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator', 'load_generator']
+__all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'INFER_HEADS', 'GeneratorConfig', 'generator_config', 'sinusoid',
+           'attend', 'SelfAttention', 'CrossAttention', 'ResConv', 'AudioTCN', 'FeedForward', 'Block', 'unpack_text',
+           'Context', 'MotionGenerator', 'apply_linear', 'pack_linears', 'fuse_attention', 'head_logits',
+           'head_rows_exact', 'infer_trunk', 'cosine_mask', 'gumbel_sample', 'binary_auc', 'mlm_loss', 'save_generator',
+           'load_generator']
 
 # %% ../nbs/06_generator.ipynb #0c8defb7
 from .skeleton import PARTS   # the token streams, in this order (k = 3; body-only HumanML3D: the first, k = 1)
@@ -538,12 +539,42 @@ def head_logits(model, h):
     per_stream = [_onednn_linear(h[:, i].reshape(b * n, d), w, model.head_b[i]) for i, w in enumerate(packed)]   # K x (b n, c)
     return torch.stack(per_stream, 1).view(b, n, K, -1)
 
+_ROWS_EXACT: dict = {}   # (head shape, packed) -> whether a few gathered rows give all rows' numbers here
+
+def head_rows_exact(model, min_rows: int = 16) -> bool:
+    """Whether the logits head's products of any few of a stream's rows, padded to `min_rows` rows, give the numbers that
+    `head_logits` gives those rows among all of them (checked once per head shape and packing in a process: a BLAS may
+    take another kernel for a handful of rows, whose sums round otherwise). `dms::pick_codes` then multiplies only the
+    masked rows."""
+    packed = model.__dict__.get("head_packed")
+    K, c, d = model.head_w.shape
+    key = (K, c, d, packed is not None, min_rows)
+    if key not in _ROWS_EXACT:
+        g = torch.Generator().manual_seed(0)
+        h = torch.randn(2, K, 40, d, generator=g)
+        with torch.inference_mode():
+            full = head_logits(model, h) if packed is not None else torch.einsum("bknd,kcd->bnkc", h, model.head_w)   # (b, n, k, c)
+            rows = full.permute(2, 0, 1, 3).reshape(K, 80, c)                                                     # (k, b n, c)
+            same = True
+            for m in (1, 2, 3, 5, 6, 7, 9, 11, 13, 16, 17, 33, 80):
+                for k in range(K):
+                    pick = torch.randperm(80, generator=g)[:m]
+                    hk = h[:, k].reshape(80, d)[pick]
+                    hk = torch.cat([hk, hk[:1].expand(max(0, min_rows - m), d)])
+                    y = _onednn_linear(hk, packed[k], model.head_b[k]) if packed is not None else hk @ model.head_w[k].t()
+                    same = same and torch.equal(y[:m], rows[k, pick])
+        _ROWS_EXACT[key] = same
+    return _ROWS_EXACT[key]
+
+INFER_HEADS = ("logits", "critic", "both", "features")   # what `infer` returns
+
 def infer_trunk(model, tokens, kv, audio, films, pe, key_mask, head: str, mask_codes: bool):
     "The pass of `infer` on prepared inputs (no Python-side data-dependent branches: `torch.compile` takes it whole)."
     x = model.tok_emb(tokens.transpose(1, 2) + model.offsets[None, :, None])               # (b, k, n, d)
     x = x.add_(pe).add_(model.stream_emb[None, :, None]).add_(audio.to(x.dtype))
     for blk, kvi, film in zip(model.blocks, kv, films): x = _block_infer(blk, x, kvi, key_mask, film)
     h = _ln(model.norm, x)                                                                   # (b, k, n, d)
+    if head == "features": return h
     if head == "critic": return torch.einsum("bknd,kd->bnk", h, model.critic_w) + model.critic_b   # (b, n, k)
     logits = head_logits(model, h)                                                           # (b, n, k, c)
     if mask_codes: logits = logits.masked_fill(~model.code_valid, -1e9)
@@ -562,8 +593,9 @@ def film_terms(self: MotionGenerator, ctx: Context) -> list:
 @patch
 @torch.inference_mode()   # it adds in place, which autograd could not differentiate
 def infer(self: MotionGenerator, tokens, ctx: Context, head: str = "both", trunk=None):
-    "`run` in eval mode, bit for bit, with less work: `head` 'logits' -> logits `(b, n, k, c)`, 'critic' -> `(b, n, k)`, 'both' -> both."
-    if head not in ("logits", "critic", "both"): raise ValueError(f"head must be 'logits', 'critic' or 'both', got {head!r}")
+    """`run` in eval mode, bit for bit, with less work: `head` 'logits' -> logits `(b, n, k, c)`, 'critic' -> `(b, n, k)`,
+    'both' -> both, 'features' -> the final layer norm's output `(b, k, n, d)` that both heads read."""
+    if head not in INFER_HEADS: raise ValueError(f"head must be one of {INFER_HEADS}, got {head!r}")
     if self.training: raise ValueError("infer is for eval mode (no dropout): call model.eval(), or use run")
     cfg, (b, n, K) = self.cfg, tokens.shape
     valid = (tokens != cfg.pad_id).any(-1)                                                   # (b, n)

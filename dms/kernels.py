@@ -11,8 +11,8 @@ import torch
 from .core import cache_dir, get_logger
 
 # %% auto #0
-__all__ = ['ATTENTION_SRC', 'UNIFORM_SRC', 'BLOCK_SRC', 'SOURCES', 'HEAD_WIDTHS', 'kernel_flags', 'kernel_name', 'load_kernels',
-           'kernels_error', 'fused_attention', 'rand', 'main']
+__all__ = ['ATTENTION_SRC', 'UNIFORM_SRC', 'BLOCK_SRC', 'PICK_SRC', 'SOURCES', 'HEAD_WIDTHS', 'kernel_flags', 'kernel_name',
+           'load_kernels', 'kernels_error', 'fused_attention', 'rand', 'gumbel_', 'pick_agrees', 'main']
 
 # %% ../nbs/06_0_kernels.ipynb #dddffbb4
 # The C++ source: one op, `torch.ops.dms.attention(q, k, v, mask, scale) -> (B, Lq, h, e)`.
@@ -32,7 +32,7 @@ constexpr int W = 16;
 constexpr float NEG_INF = -std::numeric_limits<float>::infinity();
 inline vf load(const float* p) { vf v; std::memcpy(&v, p, sizeof v); return v; }
 inline void store(float* p, vf v) { std::memcpy(p, &v, sizeof v); }
-inline vf splat(float x) { return vf{} + x; }
+inline vf splat(float x) { return (vf){x, x, x, x, x, x, x, x, x, x, x, x, x, x, x, x}; }   // a broadcast (vf{} + x adds 0 first)
 inline vf pick(vi m, vf a, vf b) { return (vf)(((vi)a & m) | ((vi)b & ~m)); }   // a where m, else b
 
 // e^x for x <= 0. x = n ln2 + r with n = round(x / ln2), so |r| <= ln2 / 2; e^r by its Taylor series to r^6 (relative
@@ -165,6 +165,48 @@ void attend_rows(const float* Q, int64_t qs, const float* V, int64_t vs, int64_t
   }
 }
 
+// A few queries and keys in each of many sequences (the attention across a time step's parts, one sequence per time
+// step): 16 sequences at a time, one per vector lane. Their rows are transposed in 16 x 16 blocks so that each vector
+// holds one feature of 16 sequences; then every score, exponential and weighted sum serves all 16 at once, and the
+// outputs are transposed back. Lq, Lk <= 8, no mask.
+template <int E>
+void attend_lanes(const float* const* Qb, int64_t qs, const float* const* Kb, int64_t ks, const float* const* Vb, int64_t vs,
+                  int nb, int64_t Lq, int64_t Lk, float scale, float* const* Ob, int64_t os, std::vector<vf>& buf) {
+  buf.resize((Lq + 2 * Lk) * E);
+  vf *qt = buf.data(), *kt = qt + Lq * E, *vt = kt + Lk * E;
+  auto gather = [&](const float* const* rows, int64_t stride, int64_t L, vf* to) {   // to[i * E + e], lane u: rows[u][i * stride + e]
+    for (int64_t i = 0; i < L; ++i)
+      for (int c = 0; c < E; c += W) {
+        vf r[W];
+        for (int u = 0; u < W; ++u) r[u] = u < nb ? load(rows[u] + i * stride + c) : vf{};
+        transpose16(r);
+        for (int u = 0; u < W; ++u) to[i * E + c + u] = r[u];
+      }
+  };
+  gather(Qb, qs, Lq, qt); gather(Kb, ks, Lk, kt); gather(Vb, vs, Lk, vt);
+  for (int64_t i = 0; i < Lq; ++i) {
+    vf p[8], m = splat(NEG_INF), sum = vf{};
+    for (int64_t j = 0; j < Lk; ++j) {
+      vf a = vf{};
+      for (int e = 0; e < E; ++e) a += qt[i * E + e] * kt[j * E + e];
+      p[j] = a * scale;
+      m = pick(p[j] > m, p[j], m);
+    }
+    for (int64_t j = 0; j < Lk; ++j) { p[j] = vexp(p[j] - m); sum += p[j]; }
+    const vf inv = 1.f / sum;
+    for (int c = 0; c < E; c += W) {
+      vf r[W];
+      for (int u = 0; u < W; ++u) {
+        vf o = vf{};
+        for (int64_t j = 0; j < Lk; ++j) o += p[j] * vt[j * E + c + u];
+        r[u] = o * inv;
+      }
+      transpose16(r);
+      for (int u = 0; u < nb; ++u) store(Ob[u] + i * os + c, r[u]);
+    }
+  }
+}
+
 template <int E>
 void attend(const float* Q, int64_t qs, const float* K, int64_t ks, const float* V, int64_t vs, const bool* M, int64_t ms,
             int64_t Lq, int64_t Lk, float scale, float* O, int64_t os, std::vector<float>& buf) {
@@ -214,6 +256,29 @@ at::Tensor attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor&
   float* op = out.data_ptr<float>();
   const int64_t Lp = (Lk + W - 1) / W * W;
   const int64_t grain = std::max<int64_t>(1, 32768 / std::max<int64_t>(1, Lq * Lp * E));   // about 32k multiply-adds a task
+  if (!mp && Lq <= 8 && Lk <= 8 && B >= W) {   // many short sequences: 16 at a time across the lanes
+    const int64_t groups = (B + W - 1) / W;
+    at::parallel_for(0, groups * H, std::max<int64_t>(1, 2048 / (Lq * Lk * E)), [&](int64_t begin, int64_t end) {
+      std::vector<vf> buf;
+      for (int64_t gh = begin; gh < end; ++gh) {
+        const int64_t b0 = (gh / H) * W, h = gh % H;
+        const int nb = (int)std::min<int64_t>(W, B - b0);
+        const float *Qb[W], *Kb[W], *Vb[W];
+        float* Ob[W];
+        for (int u = 0; u < W; ++u) {
+          const int64_t b = b0 + std::min(u, nb - 1);
+          Qb[u] = qp + b * q.stride(0) + h * q.stride(1); Kb[u] = kp + b * k.stride(0) + h * k.stride(1);
+          Vb[u] = vp + b * v.stride(0) + h * v.stride(1); Ob[u] = op + (b * Lq * H + h) * E;
+        }
+        const float s = (float)scale;
+        if (E == 16) attend_lanes<16>(Qb, q.stride(2), Kb, k.stride(2), Vb, v.stride(2), nb, Lq, Lk, s, Ob, H * E, buf);
+        else if (E == 32) attend_lanes<32>(Qb, q.stride(2), Kb, k.stride(2), Vb, v.stride(2), nb, Lq, Lk, s, Ob, H * E, buf);
+        else if (E == 64) attend_lanes<64>(Qb, q.stride(2), Kb, k.stride(2), Vb, v.stride(2), nb, Lq, Lk, s, Ob, H * E, buf);
+        else attend_lanes<128>(Qb, q.stride(2), Kb, k.stride(2), Vb, v.stride(2), nb, Lq, Lk, s, Ob, H * E, buf);
+      }
+    });
+    return out;
+  }
   at::parallel_for(0, B * H, grain, [&](int64_t begin, int64_t end) {
     std::vector<float> buf;
     for (int64_t bh = begin; bh < end; ++bh) {
@@ -323,6 +388,16 @@ BLOCK_SRC = r"""// One block of dms's generator in eval mode, in place on x (b, 
 at::Tensor attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, const c10::optional<at::Tensor>& mask,
                      double scale);   // attention.cpp
 
+// x W^T + bias (GELU after if gelu) by oneDNN on a weight packed for it: torch's mkldnn::_linear_pointwise, as
+// dms.generator calls it (pick.cpp's logits head calls it too)
+at::Tensor packed_linear(const at::Tensor& x, const at::Tensor& packed, const at::Tensor& bias, bool gelu) {
+  static const c10::OperatorHandle op = c10::Dispatcher::singleton().findSchemaOrThrow("mkldnn::_linear_pointwise", "");
+  std::vector<c10::IValue> stack{x, packed, bias.defined() ? c10::IValue(bias) : c10::IValue(), std::string(gelu ? "gelu" : "none"),
+                                 c10::List<c10::optional<at::Scalar>>(), std::string(gelu ? "none" : "")};
+  op.callBoxed(&stack);
+  return stack[0].toTensor();
+}
+
 namespace {
 using Vec = at::vec::Vectorized<float>;
 using Opt = c10::optional<at::Tensor>;
@@ -330,7 +405,7 @@ using Opt = c10::optional<at::Tensor>;
 // Y[to(r)] = layer_norm(X[r]) for the rows r of X (rows, d): torch's moments, then x * rstd - mean * rstd, times gamma, plus beta.
 template <typename To>
 void layer_norm_rows(const float* X, float* Y, const float* g, const float* bt, int64_t rows, int64_t d, float eps, To to) {
-  at::parallel_for(0, rows, std::max<int64_t>(1, 32768 / d), [&](int64_t r0, int64_t r1) {
+  at::parallel_for(0, rows, std::max<int64_t>(1, 4096 / d), [&](int64_t r0, int64_t r1) {   // a few thousand numbers a task
     for (int64_t r = r0; r < r1; ++r) {
       const float* x = X + r * d;
       auto [mean, var] = at::native::RowwiseMoments(x, d);
@@ -356,7 +431,7 @@ void add_rows(float* X, const float* O, int64_t rows, int64_t d, From from) {
 }
 
 void gelu_(float* H, int64_t numel) {
-  at::parallel_for(0, numel, 32768, [&](int64_t i0, int64_t i1) {
+  at::parallel_for(0, numel, 4096, [&](int64_t i0, int64_t i1) {
     int64_t i = i0;
     for (; i + Vec::size() <= i1; i += Vec::size()) at::native::vectorized_gelu(Vec::loadu(H + i)).store(H + i);
     for (; i < i1; ++i) H[i] = at::native::scalar_gelu(H[i]);
@@ -364,15 +439,6 @@ void gelu_(float* H, int64_t numel) {
 }
 
 struct Same { int64_t operator()(int64_t r) const { return r; } };
-
-// x W^T + bias (GELU after if gelu) by oneDNN on a weight packed for it: torch's mkldnn::_linear_pointwise, as dms.generator calls it
-at::Tensor packed_linear(const at::Tensor& x, const at::Tensor& packed, const at::Tensor& bias, bool gelu) {
-  static const c10::OperatorHandle op = c10::Dispatcher::singleton().findSchemaOrThrow("mkldnn::_linear_pointwise", "");
-  std::vector<c10::IValue> stack{x, packed, bias.defined() ? c10::IValue(bias) : c10::IValue(), std::string(gelu ? "gelu" : "none"),
-                                 c10::List<c10::optional<at::Scalar>>(), std::string(gelu ? "none" : "")};
-  op.callBoxed(&stack);
-  return stack[0].toTensor();
-}
 
 // one block over all of x, each call splitting its own work across the threads
 void block_all(at::Tensor x, const std::vector<at::Tensor>& w, const std::vector<at::Tensor>& pk, const at::Tensor& ck, const at::Tensor& cv, const Opt& cm,
@@ -467,7 +533,218 @@ TORCH_LIBRARY_FRAGMENT(dms, lib) {
 }
 """
 
-SOURCES = {"attention.cpp": ATTENTION_SRC, "uniform.cpp": UNIFORM_SRC, "block.cpp": BLOCK_SRC}   # the files of the one library
+# %% ../nbs/06_0_kernels.ipynb #990a3a78
+# The fourth source: `torch.ops.dms.pick_codes(h, ...)`, a sampler step's codes, and `torch.ops.dms.gumbel_(u)`, its noise.
+PICK_SRC = r"""// One step of dms's sampler for its masked positions in one call: the logits head, classifier-free guidance, the
+// temperature, the Gumbel noise and the argmax, each operation rounded as torch rounds it, so the codes are torch's.
+#include <ATen/ATen.h>
+#include <ATen/Config.h>
+#include <ATen/Parallel.h>
+#include <ATen/cpu/vec/functional.h>
+#include <ATen/cpu/vec/vec.h>
+#include <torch/library.h>
+#include <cstring>
+#include <limits>
+
+#if AT_MKL_ENABLED()
+extern "C" void vmsLn(const int n, const float* a, float* r, long long mode);   // MKL's VML, part of torch's library
+#endif
+
+at::Tensor packed_linear(const at::Tensor& x, const at::Tensor& packed, const at::Tensor& bias, bool gelu);   // block.cpp
+
+namespace {
+using Vec = at::vec::Vectorized<float>;
+using Opt = c10::optional<at::Tensor>;
+
+// y = log(x) for n floats by the routine torch.log runs on this build: MKL's VML at high accuracy (at::vml::vlog's mode), else SLEEF's
+void log_n(float* y, const float* x, int64_t n) {
+#if AT_MKL_ENABLED()
+  vmsLn((int)n, x, y, 0x2 | 0x140000 | 0x100);   // VML_HA | VML_FTZDAZ_OFF | VML_ERRMODE_IGNORE
+#else
+  at::vec::map([](Vec v) { return v.log(); }, y, x, n);
+#endif
+}
+
+// u -> -log(max(-log(clamp(u, 1e-10, 1)), 1e-10)) for n floats in place: the sampler's Gumbel noise, step by step as torch computes it
+void gumbel_n(float* u, int64_t n) {
+  const Vec lo(1e-10f), one(1.f);
+  at::vec::map([=](Vec v) { return at::vec::minimum(at::vec::maximum(v, lo), one); }, u, u, n);
+  log_n(u, u, n);
+  at::vec::map([=](Vec v) { return at::vec::maximum(v.neg(), lo); }, u, u, n);
+  log_n(u, u, n);
+  at::vec::map([](Vec v) { return v.neg(); }, u, u, n);
+}
+
+int64_t first_max(const float* g, int64_t c) {   // the index of the first largest value, as torch.argmax gives it (NaN aside)
+  Vec best(-std::numeric_limits<float>::infinity());
+  int64_t j = 0;
+  for (; j + Vec::size() <= c; j += Vec::size()) best = at::vec::maximum(best, Vec::loadu(g + j));
+  float m = at::vec::vec_reduce_all<float>([](Vec a, Vec b) { return at::vec::maximum(a, b); }, best);
+  for (; j < c; ++j) m = std::max(m, g[j]);
+  for (j = 0; j < c; ++j) if (g[j] == m) return j;
+  return 0;   // all NaN
+}
+
+// The index of the largest a[j] + gumbel(u[j]) (a torch.argmax over the sum, first on ties) computing the noise only where
+// it can win: the noise rises with u, so no j with a[j] + gumbel(max u) below a known sum a[j0] + gumbel(u[j0]) can.
+int64_t noisy_max(const float* a, const float* u, int64_t c, std::vector<float>& e, std::vector<int64_t>& at_) {
+  const int64_t j0 = first_max(a, c);
+  Vec top(0.f);
+  int64_t j = 0;
+  for (; j + Vec::size() <= c; j += Vec::size()) top = at::vec::maximum(top, Vec::loadu(u + j));
+  float umax = at::vec::vec_reduce_all<float>([](Vec x, Vec y) { return at::vec::maximum(x, y); }, top);
+  for (; j < c; ++j) umax = std::max(umax, u[j]);
+  float two[2] = {u[j0], umax};
+  gumbel_n(two, 2);
+  const float known = a[j0] + two[0], reach = two[1] + 1e-5f * std::max(1.f, std::abs(two[1]));   // a margin for the log's last bits
+  int64_t m = 0;
+  for (j = 0; j < c; ++j) if (a[j] + reach >= known) { at_[m] = j; e[m++] = u[j]; }
+  gumbel_n(e.data(), m);
+  int64_t best = at_[0];
+  float v = a[best] + e[0];
+  for (int64_t i = 1; i < m; ++i) { const float w = a[at_[i]] + e[i]; if (w > v) { v = w; best = at_[i]; } }
+  return best;
+}
+}  // namespace
+
+at::Tensor gumbel_(at::Tensor u) {
+  TORCH_CHECK(u.device().is_cpu() && u.scalar_type() == at::kFloat && u.is_contiguous(), "dms::gumbel_: u must be a contiguous float32 CPU tensor");
+  float* p = u.data_ptr<float>();
+  at::parallel_for(0, u.numel(), 16384, [&](int64_t i0, int64_t i1) { gumbel_n(p + i0, i1 - i0); });
+  return u;
+}
+
+// h (b', k, n, d): the final features of b' = 2b (guided: cond, then uncond) or b samples; w (k, c, d) and bias (k, c)
+// the head, or packed: its k weights packed for oneDNN; valid (k, c) bool or None: the codes of each stream; tokens
+// (b, n, k); noise (b, n, k, c) uniform numbers (torch.rand's), or None where temperature <= 0. min_rows 0: the head
+// multiplies every row; else only the masked positions' rows, gathered per stream and padded to at least min_rows
+// rows (where that gives the same numbers as all rows: dms.generator.head_rows_exact).
+at::Tensor pick_codes(const at::Tensor& h, const at::Tensor& w, const at::Tensor& bias, std::vector<at::Tensor> packed, const Opt& valid,
+                      const at::Tensor& tokens, int64_t mask_id, c10::optional<double> scale, double temperature, const Opt& noise,
+                      int64_t min_rows) {
+  TORCH_CHECK(h.dim() == 4 && h.scalar_type() == at::kFloat && h.device().is_cpu(), "dms::pick_codes: h must be a (b, k, n, d) float32 CPU tensor");
+  const int64_t b2 = h.size(0), K = h.size(1), n = h.size(2), d = h.size(3), c = w.size(1);
+  const bool guided = scale.has_value(), noisy = temperature > 0;
+  const int64_t b = guided ? b2 / 2 : b2;
+  TORCH_CHECK(!guided || b2 % 2 == 0, "dms::pick_codes: a guided h must hold cond and uncond samples (an even batch), got ", b2);
+  TORCH_CHECK(w.dim() == 3 && w.size(0) == K && w.size(2) == d && bias.dim() == 2 && bias.size(0) == K && bias.size(1) == c &&
+              w.scalar_type() == at::kFloat && bias.scalar_type() == at::kFloat && bias.is_contiguous(), "dms::pick_codes: w must be (k, c, d) and bias (k, c) float32");
+  TORCH_CHECK(packed.empty() || (int64_t)packed.size() == K, "dms::pick_codes: packed must be empty or hold ", K, " weights, got ", packed.size());
+  TORCH_CHECK(tokens.dim() == 3 && tokens.size(0) == b && tokens.size(1) == n && tokens.size(2) == K && tokens.scalar_type() == at::kLong,
+              "dms::pick_codes: tokens must be (b, n, k) int64 with (b, n, k) = (", b, ", ", n, ", ", K, ")");
+  const bool masked = valid.has_value() && valid->defined();
+  if (masked) TORCH_CHECK(valid->dim() == 2 && valid->size(0) == K && valid->size(1) == c && valid->scalar_type() == at::kBool,
+                          "dms::pick_codes: valid must be (k, c) bool");
+  if (noisy) TORCH_CHECK(noise.has_value() && noise->defined() && noise->is_contiguous() && noise->scalar_type() == at::kFloat &&
+                         noise->numel() == b * n * K * c, "dms::pick_codes: noise must be a contiguous (b, n, k, c) float32 tensor where temperature > 0");
+  TORCH_CHECK(min_rows >= 0, "dms::pick_codes: min_rows must be >= 0, got ", min_rows);
+  auto tok = tokens.contiguous();
+  auto out = at::empty_like(tok);
+  const int64_t* x = tok.data_ptr<int64_t>();
+  int64_t* o = out.data_ptr<int64_t>();
+  // the logits' products as dms.generator.head_logits makes them: one bmm over the streams (torch.einsum's), or oneDNN's
+  // per stream; or only the masked rows of each stream, cond rows first, then the uncond ones
+  const bool biased = !packed.empty(), gather = min_rows > 0;
+  std::vector<at::Tensor> y(K);
+  std::vector<int64_t> slot(gather ? b * n * K : 0, -1), count(K, 0);
+  if (gather) {
+    const auto hc = h.contiguous();
+    const float* Hs = hc.data_ptr<float>();
+    for (int64_t r = 0; r < b * n * K; ++r) if (x[r] == mask_id) slot[r] = count[r % K]++;
+    for (int64_t k = 0; k < K; ++k) {
+      const int64_t m = count[k], rows = guided ? 2 * m : m;
+      if (m == 0) continue;
+      auto hk = at::empty({std::max(rows, min_rows), d}, h.options());
+      float* Hk = hk.data_ptr<float>();
+      for (int64_t r = k; r < b * n * K; r += K) {
+        if (slot[r] < 0) continue;
+        const int64_t bi = r / (n * K), t = (r / K) % n;
+        std::memcpy(Hk + slot[r] * d, Hs + ((bi * K + k) * n + t) * d, d * sizeof(float));
+        if (guided) std::memcpy(Hk + (m + slot[r]) * d, Hs + (((b + bi) * K + k) * n + t) * d, d * sizeof(float));
+      }
+      for (int64_t i = rows; i < hk.size(0); ++i) std::memcpy(Hk + i * d, Hk, d * sizeof(float));   // padding: copies of row 0
+      y[k] = biased ? packed_linear(hk, packed[k], bias[k], false) : at::mm(hk, w[k].t());
+    }
+  } else if (biased) {
+    for (int64_t k = 0; k < K; ++k) y[k] = packed_linear(h.select(1, k).reshape({b2 * n, d}), packed[k], bias[k], false);
+  } else {
+    auto all = at::bmm(h.permute({1, 0, 2, 3}).reshape({K, b2 * n, d}), w.transpose(1, 2));   // (k, b' n, c)
+    for (int64_t k = 0; k < K; ++k) y[k] = all[k];
+  }
+  std::vector<const float*> Y(K, nullptr);
+  for (int64_t k = 0; k < K; ++k) if (y[k].defined()) { TORCH_CHECK(y[k].is_contiguous()); Y[k] = y[k].data_ptr<float>(); }
+  const float* B = bias.data_ptr<float>();
+  const auto vmask = masked ? valid->contiguous() : at::Tensor();
+  const bool* V = masked ? vmask.data_ptr<bool>() : nullptr;
+  const float* U = noisy ? noise->data_ptr<float>() : nullptr;
+  const float s1 = guided ? (float)(1.0 + *scale) : 0.f, s0 = guided ? (float)*scale : 0.f, T = (float)temperature;
+  at::parallel_for(0, b * n * K, 8, [&](int64_t r0, int64_t r1) {
+    std::vector<float> g(c), e(c);
+    std::vector<int64_t> at_(c);
+    for (int64_t r = r0; r < r1; ++r) {
+      if (x[r] != mask_id) { o[r] = x[r]; continue; }
+      const int64_t bi = r / (n * K), t = (r / K) % n, k = r % K;
+      const float* lc = Y[k] + (gather ? slot[r] : bi * n + t) * c;
+      const float* lu = Y[k] + (gather ? count[k] + slot[r] : (b + bi) * n + t) * c;
+      const float* bk = B + k * c;
+      const bool* vk = V ? V + k * c : nullptr;
+      // (1 + s) c and s u into two rows, then their difference after a compiler barrier: each product rounded before
+      // the subtraction, as torch's three calls round them (a multiply-add fusing one into it would round once)
+      int64_t j = 0;
+      if (!vk) {
+        for (; j + Vec::size() <= c; j += Vec::size()) {
+          Vec vc = Vec::loadu(lc + j);
+          if (!biased) vc = vc + Vec::loadu(bk + j);
+          if (guided) {
+            Vec vu = Vec::loadu(lu + j);
+            if (!biased) vu = vu + Vec::loadu(bk + j);
+            (vu * Vec(s0)).store(e.data() + j);
+            vc = vc * Vec(s1);
+          }
+          vc.store(g.data() + j);
+        }
+      }
+      for (; j < c; ++j) {
+        float vc = biased ? lc[j] : lc[j] + bk[j];
+        if (vk && !vk[j]) vc = -1e9f;
+        if (guided) {
+          float vu = biased ? lu[j] : lu[j] + bk[j];
+          if (vk && !vk[j]) vu = -1e9f;
+          e[j] = vu * s0;
+          vc = vc * s1;
+        }
+        g[j] = vc;
+      }
+      if (guided || noisy) {
+        asm volatile("" ::: "memory");
+        for (j = 0; j + Vec::size() <= c; j += Vec::size()) {
+          Vec v = Vec::loadu(g.data() + j);
+          if (guided) v = v - Vec::loadu(e.data() + j);
+          if (noisy) v = v / Vec(T);
+          v.store(g.data() + j);
+        }
+        for (; j < c; ++j) {
+          float v = g[j];
+          if (guided) v = v - e[j];
+          g[j] = noisy ? v / T : v;
+        }
+      }
+      o[r] = noisy ? noisy_max(g.data(), U + r * c, c, e, at_) : first_max(g.data(), c);
+    }
+  });
+  return out;
+}
+
+TORCH_LIBRARY_FRAGMENT(dms, lib) {
+  lib.def("gumbel_(Tensor(a!) u) -> Tensor(a!)");
+  lib.impl("gumbel_", gumbel_);
+  lib.def("pick_codes(Tensor h, Tensor w, Tensor bias, Tensor[] packed, Tensor? valid, Tensor tokens, int mask_id, float? scale, "
+          "float temperature, Tensor? noise, int min_rows=0) -> Tensor");
+  lib.impl("pick_codes", pick_codes);
+}
+"""
+
+SOURCES = {"attention.cpp": ATTENTION_SRC, "uniform.cpp": UNIFORM_SRC, "block.cpp": BLOCK_SRC, "pick.cpp": PICK_SRC}   # the files of the one library
 
 # %% ../nbs/06_0_kernels.ipynb #866632c2
 _ISA_FLAGS = {"AVX512": ["-mavx512f", "-mavx512bw", "-mavx512dq", "-mavx512vl", "-mavx2", "-mfma"],
@@ -563,11 +840,35 @@ def rand(shape, generator: torch.Generator | None = None) -> torch.Tensor:
         return torch.ops.dms.uniform_(torch.empty(shape), generator)
     return torch.rand(shape, generator=generator, device=None if generator is None else generator.device)
 
+# %% ../nbs/06_0_kernels.ipynb #f77113d4
+def _torch_gumbel_(u: torch.Tensor) -> torch.Tensor:
+    "Gumbel noise from uniform `u` in place, by torch's calls (the formula `gumbel_` keeps)."
+    return u.clamp_(1e-10, 1.0).log_().neg_().clamp_(min=1e-10).log_().neg_()
+
+def _gumbel_agrees() -> bool:
+    "Whether dms's `gumbel_` op gives torch's numbers for the sampler's formula (checked once per process; else torch's calls are used)."
+    if "gumbel_agrees" not in _STATE:
+        u = torch.cat([torch.tensor([0.0, 1e-12, 1e-10, 2 ** -24, 0.5, 1 - 2 ** -24]), torch.rand(1_000_000, generator=torch.Generator().manual_seed(7))])
+        _STATE["gumbel_agrees"] = torch.equal(torch.ops.dms.gumbel_(u.clone()), _torch_gumbel_(u.clone()))
+        if not _STATE["gumbel_agrees"]:
+            get_logger("kernels").warning("dms's gumbel_ does not match torch %s's log: the sampler makes its noise with torch's calls", torch.__version__)
+    return _STATE["gumbel_agrees"]
+
+def gumbel_(u: torch.Tensor) -> torch.Tensor:
+    "Standard Gumbel noise `-log(max(-log(clamp(u, 1e-10, 1)), 1e-10))` from uniform numbers `u`, in place: torch's numbers, by dms's op where it is built and agrees."
+    if u.dtype == torch.float32 and u.device.type == "cpu" and u.is_contiguous() and load_kernels(build=False) and _gumbel_agrees():
+        return torch.ops.dms.gumbel_(u)
+    return _torch_gumbel_(u)
+
+def pick_agrees() -> bool:
+    "Whether `torch.ops.dms.pick_codes` gives torch's codes here: the kernels are built (it never builds them) and their Gumbel noise is torch's."
+    return load_kernels(build=False) and _gumbel_agrees()
+
 # %% ../nbs/06_0_kernels.ipynb #73ac8539
 def main(argv=None) -> int:
-    "Build the kernels if needed, check them against torch's attention and `torch.rand`, and print one JSON line about them."
+    "Build the kernels if needed, check them against torch's attention, `torch.rand` and the sampler's Gumbel noise, and print one JSON line about them."
     ap = argparse.ArgumentParser(prog="python -m dms.kernels", description="Build dms's compiled kernels (once per machine and "
-                                 "torch version) and check them against torch's attention and torch.rand.")
+                                 "torch version) and check them against torch's attention, torch.rand and the sampler's Gumbel noise by torch's calls.")
     ap.add_argument("--rebuild", action="store_true", help="delete the built library and build it again, showing the compiler's output")
     a = ap.parse_args(argv)
     folder = cache_dir("kernels") / kernel_name()
@@ -581,6 +882,7 @@ def main(argv=None) -> int:
         res["max_abs_diff_vs_torch"] = float((fused_attention(q, k, v) - ref).abs().max())
         ours, theirs = torch.Generator().manual_seed(0), torch.Generator().manual_seed(0)
         res["rand_equals_torch"] = torch.equal(rand((5000,), ours), torch.rand(5000, generator=theirs))
+        res["gumbel_equals_torch"] = _gumbel_agrees()                               # the sampler's noise: dms::pick_codes's too
     else: res["error"] = kernels_error()
     print(json.dumps(res))
     return 0 if ok else 1

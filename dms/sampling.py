@@ -13,8 +13,8 @@ import torch.nn.functional as F
 from einops import rearrange, repeat
 from .core import get_logger, module_device
 from .skeleton import PARTS
-from .generator import MotionGenerator, Context, gumbel_sample, unpack_text, pack_linears, fuse_attention
-from .kernels import load_kernels, kernels_error, rand
+from .generator import MotionGenerator, Context, gumbel_sample, unpack_text, pack_linears, fuse_attention, head_rows_exact
+from .kernels import load_kernels, kernels_error, rand, gumbel_, pick_agrees
 
 # %% auto #0
 __all__ = ['KERNELS', 'ONEDNN_MIN_WIDTH', 'cfg_logits', 'compose_logits', 'filter_logits', 'noise_generator', 'SampleConfig',
@@ -62,12 +62,21 @@ def noise_generator(seed: int, device=None) -> torch.Generator:
 
 def _gumbel(shape, gen):
     "Standard Gumbel noise of `shape` from generator `gen`, on its device, computed in place (one buffer, no temporaries)."
-    return rand(shape, gen).clamp_(1e-10, 1.0).log_().neg_().clamp_(min=1e-10).log_().neg_()   # rand: torch.rand's numbers
+    return gumbel_(rand(shape, gen))   # rand: torch.rand's numbers; gumbel_: -log(-log u), clamped, torch's numbers
 
 def _sample_codes(logits, temperature: float, gen):
     "`gumbel_sample`'s codes for `logits (..., c)` (same noise, same tokens), with the noise made in place."
     if temperature <= 0: return logits.argmax(-1)
     return (logits.float() / temperature).add_(_gumbel(logits.shape, gen).to(logits.device)).argmax(-1)
+
+def _pick_codes(net, h, x, scale, temperature: float, gen):
+    """`_sample_codes` of the guided (`scale`) or plain logits of the final features `h` where `x` is masked, `x` elsewhere:
+    `torch.where(x == mask_id, _sample_codes(lg, temperature, gen), x)` in one call of `dms::pick_codes`, the same codes."""
+    noise = rand((*x.shape, net.head_w.shape[1]), gen) if temperature > 0 else None   # the draws _sample_codes makes
+    valid = None if bool(net.code_valid.all()) else net.code_valid
+    rows = 16 if head_rows_exact(net, 16) else 0                                      # the head for the masked rows only, where exact
+    return torch.ops.dms.pick_codes(h, net.head_w, net.head_b, net.__dict__.get("head_packed", []), valid, x, net.cfg.mask_id,
+                                    scale, float(temperature), noise, rows)
 
 def _batch_size(batch_size, *xs):
     for x in xs:
@@ -277,24 +286,32 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
         free = ~known_mask                                                                    # positions to generate
         n_free = free.sum(1)                                                                  # (b, k)
         evals, n_guided, n_critic = 0, sc.guided_steps(), sc.critic_steps()
+        one_call = (kernels == "fused" and trunk is None and not compose and sc.top_k is None and sc.top_p is None
+                    and net.head_w.dtype == torch.float32 and pick_agrees())   # steps 1-2 by dms::pick_codes where it can
         for s in range(steps):
             r = (s + 1) / steps
             n_next = torch.floor(n_free * math.cos(math.pi / 2 * r)).long() if s < steps - 1 else torch.zeros_like(n_free)
-            # 1. predict every masked token (cond + uncond in one forward)
-            if compose:  # guided steps weigh both directions by 1 + s, later steps by 1 (a product of the two experts)
-                lg = net.infer(torch.cat([x, x, x]), ctx, "logits", trunk).float().chunk(3); evals += 1
-                lg = compose_logits(*lg, 1 + sc.guidance if s < n_guided else 1.0, sc.audio_share)
-            elif use_cfg and s < n_guided:
-                lg = net.infer(torch.cat([x, x]), ctx, "logits", trunk); evals += 1
-                lg = cfg_logits(*lg.float().chunk(2), sc.guidance)
-            else:
-                lg = net.infer(x, ctx_c, "logits", trunk).float(); evals += 1
-            lg = filter_logits(lg, sc.top_k, sc.top_p)                                        # (b, n, k, c)
-            # 2. sample the masked positions
             temp = sc.temperature * (1 - s / steps) if sc.anneal else sc.temperature
-            is_mask = x == mask_id
-            x_hat = torch.where(is_mask, _sample_codes(lg, temp, gen), x)
-            if int(n_next.sum()) == 0 or s == steps - 1: x = x_hat; break
+            last = s == steps - 1 or int(n_next.sum()) == 0
+            if one_call and (last or s < n_critic):   # 1-2 in one call from the trunk's features: no logits are read after
+                guided = use_cfg and s < n_guided
+                h = net.infer(torch.cat([x, x]) if guided else x, ctx if guided else ctx_c, "features"); evals += 1
+                x_hat = _pick_codes(net, h, x, sc.guidance if guided else None, temp, gen)
+            else:
+                # 1. predict every masked token (cond + uncond in one forward)
+                if compose:  # guided steps weigh both directions by 1 + s, later steps by 1 (a product of the two experts)
+                    lg = net.infer(torch.cat([x, x, x]), ctx, "logits", trunk).float().chunk(3); evals += 1
+                    lg = compose_logits(*lg, 1 + sc.guidance if s < n_guided else 1.0, sc.audio_share)
+                elif use_cfg and s < n_guided:
+                    lg = net.infer(torch.cat([x, x]), ctx, "logits", trunk); evals += 1
+                    lg = cfg_logits(*lg.float().chunk(2), sc.guidance)
+                else:
+                    lg = net.infer(x, ctx_c, "logits", trunk).float(); evals += 1
+                lg = filter_logits(lg, sc.top_k, sc.top_p)                                    # (b, n, k, c)
+                # 2. sample the masked positions
+                is_mask = x == mask_id
+                x_hat = torch.where(is_mask, _sample_codes(lg, temp, gen), x)
+            if last: x = x_hat; break
             # 3. score: critic on the filled grid, or confidence of the new samples
             if s < n_critic and compose:   # the critic's scores composed the same way
                 st, sa, su = net.infer(torch.cat([x_hat, x_hat, x_hat]), ctx, "critic", trunk).float().chunk(3); evals += 1

@@ -1,4 +1,4 @@
-"dms's compiled kernels (dms.kernels): the attention, a whole generator block, the sampler's kernels='fused' path that uses them, and torch.rand's numbers drawn fast."
+"dms's compiled kernels (dms.kernels): the attention, a whole generator block, a sampler step's codes, the sampler's kernels='fused' path that uses them, and torch.rand's numbers and Gumbel noise made fast."
 import logging, math, shutil
 import pytest
 import torch
@@ -243,3 +243,125 @@ def test_block_op_runs_only_where_it_can(monkeypatch):
     off.blocks[0].n3.eps = 1e-6                                                     # norms that differ: not one op
     marked = fuse_attention(off)
     assert "fused_weights" not in marked.blocks[0].__dict__ and "fused_weights" in marked.blocks[1].__dict__
+
+
+def _torch_step(net, h, x, scale, temperature, gen, valid):
+    "The sampler's steps 1-2 after the trunk by torch's calls: head, code mask, guidance, Gumbel-max codes where x is masked."
+    lg = G.head_logits(net, h)
+    if valid is not None: lg = lg.masked_fill(~valid, -1e9)
+    if scale is not None: lg = S.cfg_logits(*lg.float().chunk(2), scale)
+    return torch.where(x == net.cfg.mask_id, S._sample_codes(lg, temperature, gen), x)
+
+
+@needs_kernels
+@pytest.mark.parametrize("packed", [False, True], ids=["einsum", "onednn"])
+@pytest.mark.parametrize("b,scale,temperature,some_codes", [(1, 6.0, 1.0, False), (2, 6.0, 0.37, True), (1, None, 1.0, True),
+                                                              (2, None, 0.0, False), (1, 3.0, 0.0, True), (3, 6.0, 2.0, False)])
+def test_pick_codes_gives_torchs_codes(packed, b, scale, temperature, some_codes):
+    "dms::pick_codes gives the codes of torch's head, guidance, temperature and Gumbel argmax bit for bit, masked positions only."
+    if packed and not torch.backends.mkldnn.is_available(): pytest.skip("this torch has no oneDNN")
+    sizes = (64, 48, 64) if some_codes else (64, 64, 64)                            # stream 1 with 48 of the 64 codes, or all
+    torch.manual_seed(b); model = MotionGenerator(GeneratorConfig.tiny(codebook_sizes=sizes, text_dim=8, audio_dim=4)).eval()
+    net = S.pack_linears(model) if packed else model
+    g = torch.Generator().manual_seed(b)
+    n, K, c = 30, model.cfg.num_streams, model.head_w.shape[1]
+    h = torch.randn(2 * b if scale is not None else b, K, n, model.cfg.dim, generator=g) * 3
+    x = torch.randint(0, 48, (b, n, K), generator=g)
+    x[torch.rand(b, n, K, generator=g) < 0.6] = model.cfg.mask_id
+    valid = model.code_valid if some_codes else None
+    assert some_codes == (valid is not None and not bool(model.code_valid.all()))
+    with torch.inference_mode():
+        ref = _torch_step(net, h, x, scale, temperature, torch.Generator().manual_seed(5), valid)
+        ours = S._pick_codes(net, h, x, scale, temperature, torch.Generator().manual_seed(5))
+        noise = S.rand((*x.shape, c), torch.Generator().manual_seed(5)) if temperature > 0 else None
+        every_row = torch.ops.dms.pick_codes(h, net.head_w, net.head_b, net.__dict__.get("head_packed", []), valid, x,
+                                             model.cfg.mask_id, scale, temperature, noise, 0)   # the head over all rows
+    assert torch.equal(ours, ref), int((ours != ref).sum())
+    assert torch.equal(every_row, ref), int((every_row != ref).sum())
+    kept = x != model.cfg.mask_id
+    assert torch.equal(ours[kept], x[kept])                                         # kept tokens stay
+    assert not some_codes or bool((ours[:, :, 1] < 48).all())                      # no code outside its stream's codebook
+
+
+@needs_kernels
+def test_pick_codes_refuses_what_it_cannot_take():
+    "Bad shapes and missing noise are refused with what was expected."
+    torch.manual_seed(0); model = MotionGenerator(GeneratorConfig.tiny(codebook_sizes=(16, 16, 16), text_dim=8, audio_dim=4)).eval()
+    h, x = torch.randn(2, 3, 5, model.cfg.dim), torch.full((1, 5, 3), model.cfg.mask_id)
+    op, w, bias = torch.ops.dms.pick_codes, model.head_w.detach(), model.head_b.detach()
+    with pytest.raises(RuntimeError, match="even batch"): op(h[:1], w, bias, [], None, x, model.cfg.mask_id, 6.0, 1.0, torch.rand(1, 5, 3, 16))
+    with pytest.raises(RuntimeError, match=r"tokens must be \(b, n, k\) int64"): op(h, w, bias, [], None, x[:, :4], model.cfg.mask_id, 6.0, 0.0, None)
+    with pytest.raises(RuntimeError, match="noise must be"): op(h, w, bias, [], None, x, model.cfg.mask_id, 6.0, 1.0, None)
+    with pytest.raises(RuntimeError, match=r"w must be \(k, c, d\)"): op(h, w[:2], bias, [], None, x, model.cfg.mask_id, 6.0, 0.0, None)
+
+
+@needs_kernels
+def test_gumbel_keeps_torchs_calls_where_the_op_disagrees(monkeypatch, caplog):
+    "gumbel_ is torch's six calls' noise; an op that computes otherwise is noticed once, with a warning, and torch's calls are used."
+    u = torch.rand(4, 75, 3, 512, generator=torch.Generator().manual_seed(3)); u[0, 0, 0, :3] = torch.tensor([0.0, 1e-30, 1.0])
+    assert torch.equal(K.gumbel_(u.clone()), K._torch_gumbel_(u.clone()))
+    monkeypatch.delitem(K._STATE, "gumbel_agrees", raising=False)
+    monkeypatch.setattr(torch.ops.dms, "gumbel_", lambda t: t.fill_(0.0))          # an op that computes something else
+    with caplog.at_level(logging.WARNING, logger="dms"):
+        assert torch.equal(K.gumbel_(u.clone()), K._torch_gumbel_(u.clone()))
+    assert K._STATE["gumbel_agrees"] is False and not K.pick_agrees() and "does not match" in caplog.text
+
+
+@needs_kernels
+@pytest.mark.parametrize("cfg", [GeneratorConfig.tiny(text_dim=8, audio_dim=4), WIDE], ids=["tiny", "small"])
+def test_sampler_picks_codes_in_one_call_with_torchs_tokens(cfg, cond, monkeypatch):
+    "kernels='fused' takes dms::pick_codes on each step whose logits are not read after, and decodes the tokens of torch's step calls."
+    torch.manual_seed(0); model = MotionGenerator(cfg).eval()
+    calls, orig = [], torch.ops.dms.pick_codes
+    monkeypatch.setattr(torch.ops.dms, "pick_codes", lambda *a: calls.append(a[0].shape[0]) or orig(*a))
+    settings = [dict(steps=6, guidance_until=0.5, critic_until=0.5), dict(steps=4, guidance=0.0), dict(steps=5, temperature=0.0),
+                dict(steps=4, use_critic=False)]
+    ours = [[sample(model, 12, seed=s, kernels="fused", **kw, **cond) for s in range(2)] for kw in settings]
+    # 6 steps, critic for 3: steps 0-2 and the last in one call (guided batch 4 for the first 3); no critic: the last only
+    assert calls == [4, 4, 4, 2] * 2 + [2] * 8 + [4] * 10 + [4] * 2, calls
+    calls.clear()
+    sample(model, 12, seed=0, kernels="fused", steps=3, top_k=5, **cond)            # a top-k filter reads the logits: torch's calls
+    assert not calls
+    monkeypatch.setattr(S, "pick_agrees", lambda: False)                            # torch's step calls throughout
+    for kw, runs in zip(settings, ours):
+        for s, x in enumerate(runs): assert torch.equal(sample(model, 12, seed=s, kernels="fused", **kw, **cond), x), kw
+
+
+@needs_kernels
+@pytest.mark.parametrize("temperature", [0.0, 1.0])
+def test_pick_codes_rounds_the_guidance_as_torch_does(temperature):
+    "Guided logits a few ulps apart: a multiply and a subtraction fused into one rounding would pick other codes than torch's calls."
+    torch.manual_seed(0); model = MotionGenerator(GeneratorConfig.tiny(codebook_sizes=(256, 256, 256), text_dim=8, audio_dim=4)).eval()
+    g = torch.Generator().manual_seed(11)
+    K, c, d, n, s = 3, 256, model.cfg.dim, 16, 6.0
+    cond = torch.rand(K, c, n, generator=g) * 8 - 4                                  # (1 + s) c - s u = 1 for every code, to rounding
+    uncond = ((1 + s) * cond.double() - 1) / s
+    w = torch.zeros(K, c, d); w[..., :n], w[..., 32:32 + n] = cond, uncond.float()
+    h = torch.zeros(2, K, n, d)                                                      # position t of the cond sample reads column t,
+    h[0, :, range(n), range(n)] = 1; h[1, :, range(n), [32 + t for t in range(n)]] = 1   # of the uncond one 32 + t
+    with torch.no_grad(): model.head_w.copy_(w); model.head_b.zero_()
+    x = torch.full((1, n, K), model.cfg.mask_id)
+    with torch.inference_mode():
+        ref = _torch_step(model, h, x, s, temperature, torch.Generator().manual_seed(2), None)
+        ours = S._pick_codes(model, h, x, s, temperature, torch.Generator().manual_seed(2))
+        guided = S.cfg_logits(*G.head_logits(model, h).chunk(2), s)
+    assert float(guided.max() - guided.min()) < 1e-5                                 # the near-ties the test is built on
+    assert torch.equal(ours, ref), int((ours != ref).sum())
+
+
+@needs_kernels
+@pytest.mark.parametrize("exact", [True, False])
+def test_pick_codes_gathers_the_masked_rows_only_where_that_is_exact(exact, cond, monkeypatch):
+    "The head multiplies the masked rows alone (padded to 16) where head_rows_exact says so, all rows otherwise; the same tokens."
+    torch.manual_seed(0); model = MotionGenerator(GeneratorConfig.tiny(text_dim=8, audio_dim=4)).eval()
+    assert isinstance(G.head_rows_exact(model), bool) and G.head_rows_exact(model) == G.head_rows_exact(model)
+    kw = dict(steps=5, kernels="fused", **cond)
+    with monkeypatch.context() as m:
+        m.setattr(S, "pick_agrees", lambda: False)                                  # torch's step calls
+        ref = [sample(model, 12, seed=s, **kw) for s in range(2)]
+    rows, orig = [], torch.ops.dms.pick_codes
+    monkeypatch.setattr(torch.ops.dms, "pick_codes", lambda *a: rows.append(a[-1]) or orig(*a))
+    monkeypatch.setattr(S, "head_rows_exact", lambda net, m=16: exact)
+    ours = [sample(model, 12, seed=s, **kw) for s in range(2)]
+    assert rows == [16 if exact else 0] * 10
+    assert [torch.equal(a, b) for a, b in zip(ours, ref)] == [True, True]

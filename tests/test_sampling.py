@@ -64,8 +64,11 @@ def test_critic_decides_remasking(model, cond, monkeypatch):
         return orig(self, tokens, ctx, head, trunk)
     monkeypatch.setattr(MotionGenerator, "infer", infer)
     sample(model, 8, steps=4, **cond)
-    # guided passes carry cond + uncond (2b = 4) in ONE forward; critic passes only the conditional batch (b = 2)
-    assert calls == [(4, "logits"), (2, "critic")] * 3 + [(4, "logits")]
+    # guided passes carry cond + uncond (2b = 4) in ONE forward; critic passes only the conditional batch (b = 2). Where
+    # dms's kernels take the step's codes (dms::pick_codes) the guided pass stops at the features the logits head reads.
+    one_call = S.resolve_kernels(S.SampleConfig(), model) == "fused" and S.pick_agrees()
+    head = "features" if one_call else "logits"
+    assert calls == [(4, head), (2, "critic")] * 3 + [(4, head)]
 
 
 def test_text_kv_computed_once_per_sample(model, cond, monkeypatch):
@@ -90,7 +93,7 @@ def test_cfg_is_applied_in_sampling(model, cond, monkeypatch):
     orig = S.cfg_logits
     def spy(c, u, s): seen.setdefault("args", (c.clone(), u.clone(), s)); return orig(c, u, s)
     monkeypatch.setattr(S, "cfg_logits", spy)
-    sample(model, 6, steps=1, guidance=2.5, **cond)
+    sample(model, 6, steps=1, guidance=2.5, kernels="aten", **cond)   # torch's calls (kernels='fused' sums in dms::pick_codes: test_kernels)
     c, u, s = seen["args"]
     x = torch.full((2, 6, 3), CFG.mask_id)
     with torch.no_grad():

@@ -17,7 +17,7 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   python -c "import dms, torch, nbdev; print('dms', dms.__version__, 'torch', torch.__version__)"
   touch "$stamp"
 fi
-# dms's compiled kernels (dms.kernels: the attention, torch.rand's numbers for the sampler's noise, a whole generator block): built once per
-# machine and torch version into ~/.cache/dms/kernels (10-20 s), then loaded in milliseconds. Where they cannot be
-# built, sampling keeps torch's kernels.
+# dms's compiled kernels (dms.kernels: the attention, torch.rand's numbers and the Gumbel noise for the sampler, a whole
+# generator block, a sampler step's codes): built once per machine and torch version into ~/.cache/dms/kernels
+# (10-30 s), then loaded in milliseconds. Where they cannot be built, sampling keeps torch's kernels.
 HF_HUB_OFFLINE=1 python -m dms.kernels >/dev/null 2>&1 || echo "dms's compiled kernels could not be built here (python -m dms.kernels says why): sampling uses torch's"
