@@ -14,7 +14,7 @@ import torch.nn.functional as F
 from einops import rearrange, repeat
 from fastcore.basics import patch
 from .core import check_tensor, get_logger, module_device
-from .kernels import HEAD_WIDTHS, load_kernels, kernels_error
+from .kernels import HEAD_WIDTHS, load_kernels, kernels_error, gumbel_
 
 # %% auto #0
 __all__ = ['STREAMS', 'GENERATOR_PRESETS', 'PRESET_ALIASES', 'INFER_HEADS', 'GeneratorConfig', 'generator_config', 'sinusoid',
@@ -623,7 +623,7 @@ def gumbel_sample(logits, temperature=1.0, generator=None):
     "Sample ids from `logits (..., c)` at `temperature` (argmax when temperature <= 0), with an explicit generator."
     if temperature <= 0: return logits.argmax(-1)
     u = torch.rand(logits.shape, generator=generator, dtype=torch.float32).to(logits.device)
-    g = -torch.log((-torch.log(u.clamp(1e-10, 1.0))).clamp(min=1e-10))                     # Gumbel(0, 1)
+    g = gumbel_(u)                                     # Gumbel(0, 1): -log(max(-log(clamp(u, 1e-10, 1)), 1e-10)), in place
     return (logits.float() / temperature + g).argmax(-1)
 
 def binary_auc(scores, labels) -> float:

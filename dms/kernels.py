@@ -543,6 +543,7 @@ PICK_SRC = r"""// One step of dms's sampler for its masked positions in one call
 #include <ATen/cpu/vec/functional.h>
 #include <ATen/cpu/vec/vec.h>
 #include <torch/library.h>
+#include <cmath>
 #include <cstring>
 #include <limits>
 
@@ -575,20 +576,21 @@ void gumbel_n(float* u, int64_t n) {
   at::vec::map([](Vec v) { return v.neg(); }, u, u, n);
 }
 
-int64_t first_max(const float* g, int64_t c) {   // the index of the first largest value, as torch.argmax gives it (NaN aside)
+int64_t first_max(const float* g, int64_t c) {   // the index of the first largest value, or of the first NaN, as torch.argmax gives it
   Vec best(-std::numeric_limits<float>::infinity());
   int64_t j = 0;
-  for (; j + Vec::size() <= c; j += Vec::size()) best = at::vec::maximum(best, Vec::loadu(g + j));
+  for (; j + Vec::size() <= c; j += Vec::size()) best = at::vec::maximum(best, Vec::loadu(g + j));   // NaN propagates
   float m = at::vec::vec_reduce_all<float>([](Vec a, Vec b) { return at::vec::maximum(a, b); }, best);
-  for (; j < c; ++j) m = std::max(m, g[j]);
-  for (j = 0; j < c; ++j) if (g[j] == m) return j;
-  return 0;   // all NaN
+  for (; j < c; ++j) m = (std::isnan(g[j]) || g[j] > m) ? g[j] : m;
+  for (j = 0; j < c; ++j) if (g[j] == m || (std::isnan(m) && std::isnan(g[j]))) return j;
+  return 0;
 }
 
 // The index of the largest a[j] + gumbel(u[j]) (a torch.argmax over the sum, first on ties) computing the noise only where
 // it can win: the noise rises with u, so no j with a[j] + gumbel(max u) below a known sum a[j0] + gumbel(u[j0]) can.
 int64_t noisy_max(const float* a, const float* u, int64_t c, std::vector<float>& e, std::vector<int64_t>& at_) {
   const int64_t j0 = first_max(a, c);
+  if (std::isnan(a[j0])) return j0;   // a NaN logit: its sum is the first NaN, torch.argmax's pick
   Vec top(0.f);
   int64_t j = 0;
   for (; j + Vec::size() <= c; j += Vec::size()) top = at::vec::maximum(top, Vec::loadu(u + j));
@@ -628,15 +630,20 @@ at::Tensor pick_codes(const at::Tensor& h, const at::Tensor& w, const at::Tensor
   const int64_t b = guided ? b2 / 2 : b2;
   TORCH_CHECK(!guided || b2 % 2 == 0, "dms::pick_codes: a guided h must hold cond and uncond samples (an even batch), got ", b2);
   TORCH_CHECK(w.dim() == 3 && w.size(0) == K && w.size(2) == d && bias.dim() == 2 && bias.size(0) == K && bias.size(1) == c &&
-              w.scalar_type() == at::kFloat && bias.scalar_type() == at::kFloat && bias.is_contiguous(), "dms::pick_codes: w must be (k, c, d) and bias (k, c) float32");
+              w.scalar_type() == at::kFloat && bias.scalar_type() == at::kFloat && bias.is_contiguous(),
+              "dms::pick_codes: w must be (k, c, d) and bias (k, c) float32 with (k, d) = (", K, ", ", d, ") from h, got w ",
+              w.sizes(), " ", w.scalar_type(), " and bias ", bias.sizes(), " ", bias.scalar_type());
   TORCH_CHECK(packed.empty() || (int64_t)packed.size() == K, "dms::pick_codes: packed must be empty or hold ", K, " weights, got ", packed.size());
   TORCH_CHECK(tokens.dim() == 3 && tokens.size(0) == b && tokens.size(1) == n && tokens.size(2) == K && tokens.scalar_type() == at::kLong,
-              "dms::pick_codes: tokens must be (b, n, k) int64 with (b, n, k) = (", b, ", ", n, ", ", K, ")");
+              "dms::pick_codes: tokens must be (b, n, k) int64 with (b, n, k) = (", b, ", ", n, ", ", K, "), got ", tokens.sizes(), " ",
+              tokens.scalar_type());
   const bool masked = valid.has_value() && valid->defined();
   if (masked) TORCH_CHECK(valid->dim() == 2 && valid->size(0) == K && valid->size(1) == c && valid->scalar_type() == at::kBool,
-                          "dms::pick_codes: valid must be (k, c) bool");
+                          "dms::pick_codes: valid must be (k, c) = (", K, ", ", c, ") bool, got ", valid->sizes(), " ", valid->scalar_type());
   if (noisy) TORCH_CHECK(noise.has_value() && noise->defined() && noise->is_contiguous() && noise->scalar_type() == at::kFloat &&
-                         noise->numel() == b * n * K * c, "dms::pick_codes: noise must be a contiguous (b, n, k, c) float32 tensor where temperature > 0");
+                         noise->numel() == b * n * K * c, "dms::pick_codes: noise must be a contiguous (b, n, k, c) = (", b, ", ", n, ", ",
+                         K, ", ", c, ") float32 tensor where temperature > 0, got ",
+                         noise.has_value() && noise->defined() ? c10::str(noise->sizes(), " ", noise->scalar_type()) : std::string("None"));
   TORCH_CHECK(min_rows >= 0, "dms::pick_codes: min_rows must be >= 0, got ", min_rows);
   auto tok = tokens.contiguous();
   auto out = at::empty_like(tok);
@@ -672,7 +679,11 @@ at::Tensor pick_codes(const at::Tensor& h, const at::Tensor& w, const at::Tensor
     for (int64_t k = 0; k < K; ++k) y[k] = all[k];
   }
   std::vector<const float*> Y(K, nullptr);
-  for (int64_t k = 0; k < K; ++k) if (y[k].defined()) { TORCH_CHECK(y[k].is_contiguous()); Y[k] = y[k].data_ptr<float>(); }
+  for (int64_t k = 0; k < K; ++k) if (y[k].defined()) {
+    TORCH_CHECK(y[k].is_contiguous() && y[k].size(1) == c, "dms::pick_codes: stream ", k, "'s head gave ", y[k].sizes(),
+                ", expected ", c, " codes a row (a packed weight of another width?)");
+    Y[k] = y[k].data_ptr<float>();
+  }
   const float* B = bias.data_ptr<float>();
   const auto vmask = masked ? valid->contiguous() : at::Tensor();
   const bool* V = masked ? vmask.data_ptr<bool>() : nullptr;
@@ -849,7 +860,10 @@ def _gumbel_agrees() -> bool:
     "Whether dms's `gumbel_` op gives torch's numbers for the sampler's formula (checked once per process; else torch's calls are used)."
     if "gumbel_agrees" not in _STATE:
         u = torch.cat([torch.tensor([0.0, 1e-12, 1e-10, 2 ** -24, 0.5, 1 - 2 ** -24]), torch.rand(1_000_000, generator=torch.Generator().manual_seed(7))])
-        _STATE["gumbel_agrees"] = torch.equal(torch.ops.dms.gumbel_(u.clone()), _torch_gumbel_(u.clone()))
+        same = torch.equal(torch.ops.dms.gumbel_(u.clone()), _torch_gumbel_(u.clone()))
+        for n in range(1, 34):                                                      # short runs too: pick_codes's candidates
+            same = same and torch.equal(torch.ops.dms.gumbel_(u[n:2 * n].clone()), _torch_gumbel_(u[n:2 * n].clone()))
+        _STATE["gumbel_agrees"] = same
         if not _STATE["gumbel_agrees"]:
             get_logger("kernels").warning("dms's gumbel_ does not match torch %s's log: the sampler makes its noise with torch's calls", torch.__version__)
     return _STATE["gumbel_agrees"]
@@ -861,7 +875,7 @@ def gumbel_(u: torch.Tensor) -> torch.Tensor:
     return _torch_gumbel_(u)
 
 def pick_agrees() -> bool:
-    "Whether `torch.ops.dms.pick_codes` gives torch's codes here: the kernels are built (it never builds them) and their Gumbel noise is torch's."
+    "Whether the sampler may take `torch.ops.dms.pick_codes`: the kernels are built (it never builds them) and their Gumbel noise is torch's (the rest of its arithmetic rounds as torch's calls do by construction)."
     return load_kernels(build=False) and _gumbel_agrees()
 
 # %% ../nbs/06_0_kernels.ipynb #73ac8539

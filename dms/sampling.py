@@ -74,7 +74,9 @@ def _pick_codes(net, h, x, scale, temperature: float, gen):
     `torch.where(x == mask_id, _sample_codes(lg, temperature, gen), x)` in one call of `dms::pick_codes`, the same codes."""
     noise = rand((*x.shape, net.head_w.shape[1]), gen) if temperature > 0 else None   # the draws _sample_codes makes
     valid = None if bool(net.code_valid.all()) else net.code_valid
-    rows = 16 if head_rows_exact(net, 16) else 0                                      # the head for the masked rows only, where exact
+    # the head for the masked rows only where that gives all rows' numbers: a product of 16 rows or more (BLAS takes
+    # another kernel for a handful, so a pass of fewer keeps all its rows), and gathered rows checked once
+    rows = 16 if h.shape[0] * h.shape[2] >= 16 and head_rows_exact(net, 16) else 0
     return torch.ops.dms.pick_codes(h, net.head_w, net.head_b, net.__dict__.get("head_packed", []), valid, x, net.cfg.mask_id,
                                     scale, float(temperature), noise, rows)
 

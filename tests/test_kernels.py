@@ -246,27 +246,30 @@ def test_block_op_runs_only_where_it_can(monkeypatch):
 
 
 def _torch_step(net, h, x, scale, temperature, gen, valid):
-    "The sampler's steps 1-2 after the trunk by torch's calls: head, code mask, guidance, Gumbel-max codes where x is masked."
+    "The sampler's steps 1-2 after the trunk by torch's calls alone: head, code mask, guidance, Gumbel-max codes where x is masked."
     lg = G.head_logits(net, h)
     if valid is not None: lg = lg.masked_fill(~valid, -1e9)
     if scale is not None: lg = S.cfg_logits(*lg.float().chunk(2), scale)
-    return torch.where(x == net.cfg.mask_id, S._sample_codes(lg, temperature, gen), x)
+    if temperature <= 0: codes = lg.argmax(-1)
+    else: codes = (lg.float() / temperature).add_(K._torch_gumbel_(torch.rand(lg.shape, generator=gen))).argmax(-1)
+    return torch.where(x == net.cfg.mask_id, codes, x)
 
 
 @needs_kernels
 @pytest.mark.parametrize("packed", [False, True], ids=["einsum", "onednn"])
-@pytest.mark.parametrize("b,scale,temperature,some_codes", [(1, 6.0, 1.0, False), (2, 6.0, 0.37, True), (1, None, 1.0, True),
-                                                              (2, None, 0.0, False), (1, 3.0, 0.0, True), (3, 6.0, 2.0, False)])
-def test_pick_codes_gives_torchs_codes(packed, b, scale, temperature, some_codes):
+@pytest.mark.parametrize("b,n,scale,temperature,some_codes", [(1, 30, 6.0, 1.0, False), (2, 30, 6.0, 0.37, True), (1, 30, None, 1.0, True),
+                                                                (2, 30, None, 0.0, False), (1, 30, 3.0, 0.0, True), (3, 30, 6.0, 2.0, False),
+                                                                (1, 1, None, 0.0, False), (1, 1, 6.0, 0.0, True), (1, 3, None, 1.0, False)])
+def test_pick_codes_gives_torchs_codes(packed, b, n, scale, temperature, some_codes):
     "dms::pick_codes gives the codes of torch's head, guidance, temperature and Gumbel argmax bit for bit, masked positions only."
     if packed and not torch.backends.mkldnn.is_available(): pytest.skip("this torch has no oneDNN")
-    sizes = (64, 48, 64) if some_codes else (64, 64, 64)                            # stream 1 with 48 of the 64 codes, or all
+    sizes = (50, 40, 50) if some_codes else (50, 50, 50)                            # stream 1 with 40 of the 50 codes, or all
     torch.manual_seed(b); model = MotionGenerator(GeneratorConfig.tiny(codebook_sizes=sizes, text_dim=8, audio_dim=4)).eval()
     net = S.pack_linears(model) if packed else model
     g = torch.Generator().manual_seed(b)
-    n, K, c = 30, model.cfg.num_streams, model.head_w.shape[1]
+    K, c = model.cfg.num_streams, model.head_w.shape[1]
     h = torch.randn(2 * b if scale is not None else b, K, n, model.cfg.dim, generator=g) * 3
-    x = torch.randint(0, 48, (b, n, K), generator=g)
+    x = torch.randint(0, 40, (b, n, K), generator=g)
     x[torch.rand(b, n, K, generator=g) < 0.6] = model.cfg.mask_id
     valid = model.code_valid if some_codes else None
     assert some_codes == (valid is not None and not bool(model.code_valid.all()))
@@ -280,7 +283,7 @@ def test_pick_codes_gives_torchs_codes(packed, b, scale, temperature, some_codes
     assert torch.equal(every_row, ref), int((every_row != ref).sum())
     kept = x != model.cfg.mask_id
     assert torch.equal(ours[kept], x[kept])                                         # kept tokens stay
-    assert not some_codes or bool((ours[:, :, 1] < 48).all())                      # no code outside its stream's codebook
+    assert not some_codes or bool((ours[:, :, 1] < 40).all())                      # no code outside its stream's codebook
 
 
 @needs_kernels
@@ -354,7 +357,7 @@ def test_pick_codes_rounds_the_guidance_as_torch_does(temperature):
 def test_pick_codes_gathers_the_masked_rows_only_where_that_is_exact(exact, cond, monkeypatch):
     "The head multiplies the masked rows alone (padded to 16) where head_rows_exact says so, all rows otherwise; the same tokens."
     torch.manual_seed(0); model = MotionGenerator(GeneratorConfig.tiny(text_dim=8, audio_dim=4)).eval()
-    assert isinstance(G.head_rows_exact(model), bool) and G.head_rows_exact(model) == G.head_rows_exact(model)
+    if exact and not G.head_rows_exact(model): pytest.skip("gathered rows of the head do not give all rows' numbers on this machine")
     kw = dict(steps=5, kernels="fused", **cond)
     with monkeypatch.context() as m:
         m.setattr(S, "pick_agrees", lambda: False)                                  # torch's step calls
