@@ -75,6 +75,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                            'dms.bench._alternating_us': ('bench.html#_alternating_us', 'dms/bench.py'),
                            'dms.bench._bench_device': ('bench.html#_bench_device', 'dms/bench.py'),
                            'dms.bench._generator_options': ('bench.html#_generator_options', 'dms/bench.py'),
+                           'dms.bench._kernel_bench_ready': ('bench.html#_kernel_bench_ready', 'dms/bench.py'),
                            'dms.bench._kernel_options': ('bench.html#_kernel_options', 'dms/bench.py'),
                            'dms.bench._matmul_rate': ('bench.html#_matmul_rate', 'dms/bench.py'),
                            'dms.bench._median_ms': ('bench.html#_median_ms', 'dms/bench.py'),

@@ -461,6 +461,11 @@ def _add_kernels(sub):
     p.add_argument("--kernels", default="onednn", choices=["onednn", "fused"], help="what to time against torch's kernels")
     p.set_defaults(func=lambda a: bench_kernels(a.config, a.seconds, a.steps, a.until, a.repeats, kernels=a.kernels))
 
+def _kernel_bench_ready(repeats):
+    "Refuse a kernel benchmark that cannot run: fewer than one timed repeat, or dms's kernels not buildable here."
+    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
+    if not load_kernels(): raise ValueError(f"dms's compiled kernels could not be built: {kernels_error()}")
+
 def _alternating_us(calls: dict, repeats: int) -> dict:
     "The median µs of a call of each of `calls` (name -> function), timed in alternating runs of 10 calls: each warm, the host's drift on all."
     times = {which: [] for which in calls}
@@ -475,8 +480,7 @@ def bench_attention(config: str = "tiny", seconds: float = 10.0, text_len: int =
     """Torch's `scaled_dot_product_attention` against dms's `fused_attention` on the three attentions of a `config`
     generator's guided pass over `seconds` (random inputs, in alternating runs of 10 calls in one process): the median µs
     of a call, the speed-up, and the largest difference of their outputs."""
-    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
-    if not load_kernels(): raise ValueError(f"dms's compiled kernels could not be built: {kernels_error()}")
+    _kernel_bench_ready(repeats)
     cfg = generator_config(config)
     n, K, H, e = max(1, round(seconds * 30 / 4)), cfg.num_streams, cfg.heads, cfg.dim // cfg.heads   # 4 frames a token
     g = torch.Generator().manual_seed(0)
@@ -515,8 +519,7 @@ def bench_noise(config: str = "tiny", seconds: float = 10.0, repeats: int = 50) 
     """`torch.rand` against `dms.kernels.rand` on the uniform numbers of one decoding step's Gumbel noise for a `config`
     generator over `seconds` (the logits' shape), in alternating runs of 10 calls in one process: the median µs of a
     call, the speed-up, and whether both gave the same numbers and left their generators in the same state."""
-    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
-    if not load_kernels(): raise ValueError(f"dms's compiled kernels could not be built: {kernels_error()}")
+    _kernel_bench_ready(repeats)
     cfg = generator_config(config)
     shape = (1, max(1, round(seconds * 30 / 4)), cfg.num_streams, cfg.num_codes)   # (b, n, k, c): cfg_logits' output
     gens = {"torch": torch.Generator().manual_seed(0), "dms": torch.Generator().manual_seed(0)}
@@ -541,8 +544,7 @@ def bench_block(config: str = "tiny", seconds: float = 10.0, steps: int = 24, re
     run sub-layer by sub-layer, alternating sample by sample in one process: the median ms, the speed-up, the efficiency
     of each against the same-run matmul (`bench_sampling`'s measure, median and range) and whether the tokens agree."""
     from dms.sampling import fused_copy
-    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
-    if not load_kernels(): raise ValueError(f"dms's compiled kernels could not be built: {kernels_error()}")
+    _kernel_bench_ready(repeats)
     model, n, text, mask, audio = random_generator(config, seconds, 16, 1, 0)
     kw = dict(text=text, text_mask=mask, audio=audio, steps=steps, guidance=6.0, use_critic=True, guidance_until=until, critic_until=until)
     blocks = fused_copy(model).blocks                                      # the copy the sampler decodes with

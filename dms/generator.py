@@ -552,18 +552,15 @@ def head_rows_exact(model, min_rows: int = 16) -> bool:
     if key not in _ROWS_EXACT:
         g = torch.Generator().manual_seed(0)
         h = torch.randn(2, K, 40, d, generator=g)
+        def gathered(k, pick):   # stream k's logits of rows `pick`, padded with copies of the first, as dms::pick_codes makes them
+            hk = h[:, k].reshape(80, d)[pick]
+            hk = torch.cat([hk, hk[:1].expand(max(0, min_rows - len(pick)), d)])
+            y = _onednn_linear(hk, packed[k], model.head_b[k]) if packed is not None else hk @ model.head_w[k].t() + model.head_b[k]
+            return y[:len(pick)]
         with torch.inference_mode():
-            full = head_logits(model, h) if packed is not None else torch.einsum("bknd,kcd->bnkc", h, model.head_w)   # (b, n, k, c)
-            rows = full.permute(2, 0, 1, 3).reshape(K, 80, c)                                                     # (k, b n, c)
-            same = True
-            for m in (1, 2, 3, 5, 6, 7, 9, 11, 13, 16, 17, 33, 80):
-                for k in range(K):
-                    pick = torch.randperm(80, generator=g)[:m]
-                    hk = h[:, k].reshape(80, d)[pick]
-                    hk = torch.cat([hk, hk[:1].expand(max(0, min_rows - m), d)])
-                    y = _onednn_linear(hk, packed[k], model.head_b[k]) if packed is not None else hk @ model.head_w[k].t()
-                    same = same and torch.equal(y[:m], rows[k, pick])
-        _ROWS_EXACT[key] = same
+            rows = head_logits(model, h).permute(2, 0, 1, 3).reshape(K, 80, c)                                 # (k, b n, c)
+            picks = [(k, torch.randperm(80, generator=g)[:m]) for m in (1, 2, 3, 5, 6, 7, 9, 11, 13, 16, 17, 33, 80) for k in range(K)]
+            _ROWS_EXACT[key] = all(torch.equal(gathered(k, pick), rows[k, pick]) for k, pick in picks)
     return _ROWS_EXACT[key]
 
 INFER_HEADS = ("logits", "critic", "both", "features")   # what `infer` returns
