@@ -4,15 +4,15 @@
 
 # %% ../nbs/10a_cli.ipynb #8e698c5f
 from __future__ import annotations
-import argparse, json, logging, os, sys, time, tempfile, traceback, contextlib
+import argparse, gc, json, logging, os, sys, time, tempfile, traceback, contextlib
 from pathlib import Path
 
 log = logging.getLogger("dms.cli")   # not dms.core.get_logger: this module imports no dms module at the top, so `dms --help` stays fast
 
 # %% auto #0
-__all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'write_motion', 'parse_part_texts', 'read_timeline', 'VideoProcess',
-           'cmd_generate', 'cmd_render', 'cmd_demo', 'cmd_info', 'cmd_train', 'cmd_prepare', 'cmd_evaluate',
-           'cmd_stream', 'build_parser', 'main', 'exit_now', 'console']
+__all__ = ['log', 'FORMATS', 'RIGS', 'TRAINABLE', 'STARTUP_GC_THRESHOLD', 'write_motion', 'parse_part_texts', 'read_timeline',
+           'VideoProcess', 'cmd_generate', 'cmd_render', 'cmd_demo', 'cmd_info', 'cmd_train', 'cmd_prepare',
+           'cmd_evaluate', 'cmd_stream', 'build_parser', 'main', 'exit_now', 'console']
 
 # %% ../nbs/10a_cli.ipynb #9f9a88f7
 FORMATS = {".npy": "positions (frames, 52, 3) float32, meters, y up", ".bvh": "BVH animation with finger bones (Blender imports it)",
@@ -132,8 +132,12 @@ class VideoProcess:
 
 # %% ../nbs/10a_cli.ipynb #150218cb
 def _pipeline(args):
+    """The pipeline `--checkpoint` names. In the `dms` command (`console`), what is loaded by then stays out of the
+    collector's passes (`gc.freeze`) and the collector's thresholds are Python's again."""
     from dms.pipeline import DMS
-    return DMS.from_pretrained(args.checkpoint, device=args.device)
+    pipe = DMS.from_pretrained(args.checkpoint, device=args.device)
+    if "threshold" in _STARTUP_GC: gc.freeze(); gc.set_threshold(*_STARTUP_GC.pop("threshold"))
+    return pipe
 
 def _audio_arg(args):
     if not getattr(args, "audio", None): return None
@@ -537,6 +541,15 @@ def exit_now(code: int = 0):
         except (OSError, ValueError): pass           # closed, or a broken pipe: nothing more can be written anyway
     os._exit(int(code))
 
+# The cyclic collector's youngest generation is swept after this many new objects (Python's default is 700) while a
+# command starts: importing torch makes about 170 000 objects, and at the default the collector walks all of them in
+# three full passes, about 0.2-0.3 s of `dms demo`. `_pipeline` freezes what is loaded by then and restores the default;
+# commands that load no pipeline (train, prepare, ...) keep the sweep every 100 000 objects.
+STARTUP_GC_THRESHOLD = 100_000
+_STARTUP_GC = {}   # the thresholds `console` replaced, until `_pipeline` gives them back
+
 def console():
-    "The `dms` console script: `main()` on the command line, then `exit_now` with its status."
+    "The `dms` console script: `main()` on the command line (the collector swept less often while it starts), then `exit_now` with its status."
+    _STARTUP_GC["threshold"] = gc.get_threshold()
+    gc.set_threshold(STARTUP_GC_THRESHOLD, *_STARTUP_GC["threshold"][1:])
     exit_now(main())

@@ -449,8 +449,13 @@ def _onednn_linear(x, packed, bias, gelu: bool = False):
     return torch.ops.mkldnn._linear_pointwise(x, packed, bias, *_POST_OPS[gelu])
 
 def _inference_copy(model: nn.Module) -> nn.Module:
-    "A copy of `model` in eval mode that shares its parameters and buffers (what `pack_linears` and `fuse_attention` then mark)."
+    """A copy of `model` in eval mode that shares its parameters and buffers (what `pack_linears` and `fuse_attention` then
+    mark), and the oneDNN-packed weights `pack_linears` made (opaque tensors, which cannot be copied)."""
     memo = {id(t): t for t in (*model.parameters(), *model.buffers())}
+    for mod in model.modules():
+        for v in mod.__dict__.values():
+            for t in (v if isinstance(v, (list, tuple)) else [v]):
+                if isinstance(t, torch.Tensor): memo[id(t)] = t
     return copy.deepcopy(model, memo).eval()
 
 def pack_linears(model: nn.Module) -> nn.Module:
@@ -476,14 +481,17 @@ def fuse_attention(model: nn.Module) -> nn.Module:
     `attend`, where their head width is one it is built for (`dms.kernels.HEAD_WIDTHS`); a generator `Block` whose
     attention is all marked so runs whole in `dms::block_` while its products stay unpacked (`_block_infer`). The copy
     shares the parameters; `pack_linears(fuse_attention(model))` packs its products too (`dms.sampling.fused_copy` does
-    where oneDNN pays, and the blocks then run sub-layer by sub-layer)."""
+    where oneDNN pays), and `fuse_attention(pack_linears(model))` is the same network."""
     if not load_kernels(): raise RuntimeError(f"fuse_attention needs dms's compiled kernels, which could not be built here: {kernels_error()}")
     net = _inference_copy(model)
     for mod in net.modules():
         heads, out = getattr(mod, "heads", None), getattr(mod, "out", None)
         if isinstance(heads, int) and isinstance(out, nn.Linear) and out.in_features // heads in HEAD_WIDTHS: mod.fused = True
     for blk in net.modules():
-        if isinstance(blk, Block) and _block_fusable(blk): blk.fused_weights = _block_weights(blk)
+        if isinstance(blk, Block) and _block_fusable(blk):
+            blk.fused_weights = _block_weights(blk)
+            lins = _block_linears(blk)             # packed before (`fuse_attention(pack_linears(m))`): the op takes them too
+            if all("packed" in lin.__dict__ for lin in lins): blk.fused_packed = [lin.packed for lin in lins]
     return net
 
 def _block_fusable(blk) -> bool:

@@ -44,10 +44,23 @@ def filter_logits(logits, top_k: int | None = None, top_p: float | None = None):
     return logits
 
 # %% ../nbs/07_sampling.ipynb #35661aa1
+def _submodules(model) -> list:
+    """`model` and every module under it, by a walk of the `_modules` dicts (a module shared by two parents comes twice).
+    The sampler walks its model twice a sample: this takes about 25 µs for `tiny`, `model.modules()` 45-150 µs."""
+    out, stack = [], [model]
+    while stack:
+        m = stack.pop(); out.append(m)
+        stack.extend(c for c in m._modules.values() if c is not None)
+    return out
+
+def _weights(model) -> list:
+    "Every parameter and buffer of `model` (`_submodules`' walk; a shared one comes once per holder)."
+    return [t for m in _submodules(model) for d in (m._parameters, m._buffers) for t in d.values() if t is not None]
+
 @contextmanager
 def _eval_mode(model):
     "Every module of `model` in eval mode inside; after, the modules that were training train again (none is touched where none was)."
-    training = [m for m in model.modules() if m.training]
+    training = [m for m in _submodules(model) if m.training]
     for m in training: m.training = False
     try: yield
     finally:
@@ -202,8 +215,9 @@ def bf16_copy(model: MotionGenerator) -> MotionGenerator:
 
 def _cached_copy(cache, model, make):
     "`cache[model]`'s copy, or `make(model)` kept there, made again when a weight of `model` moved or changed."
-    try: key = tuple((t.data_ptr(), t._version) for t in (*model.parameters(), *model.buffers()))
-    except RuntimeError: key = tuple(t.data_ptr() for t in model.parameters())   # inference tensors have no version
+    weights = _weights(model)
+    try: key = tuple((t.data_ptr(), t._version) for t in weights)
+    except RuntimeError: key = tuple(t.data_ptr() for t in weights)   # inference tensors have no version
     hit = cache.get(model)
     if hit is None or hit[0] != key: hit = (key, make(model)); cache[model] = hit
     return hit[1]

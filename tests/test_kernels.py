@@ -368,3 +368,19 @@ def test_pick_codes_gathers_the_masked_rows_only_where_that_is_exact(exact, cond
     ours = [sample(model, 12, seed=s, **kw) for s in range(2)]
     assert rows == [16 if exact else 0] * 10
     assert [torch.equal(a, b) for a, b in zip(ours, ref)] == [True, True]
+
+
+@needs_kernels
+@pytest.mark.skipif(not torch.backends.mkldnn.is_available(), reason="no oneDNN in this torch")
+def test_fuse_attention_after_pack_linears_is_the_same_network(cond):
+    "`fuse_attention(pack_linears(m))` (once a deepcopy of oneDNN's opaque weights) equals `pack_linears(fuse_attention(m))`: the blocks run in one op with the packed weights, shared, not copied."
+    torch.manual_seed(0)
+    model = MotionGenerator(WIDE).eval()
+    packed = G.pack_linears(model)
+    a, b = fuse_attention(packed), G.pack_linears(fuse_attention(model))
+    for blk, src in zip(a.blocks, packed.blocks):
+        assert "fused_packed" in blk.__dict__ and blk.ff[0].packed is src.ff[0].packed
+    toks = torch.randint(0, 16, (2, 6, 3))
+    with torch.inference_mode():
+        ca, cb = a.condition(6, 2, **cond), b.condition(6, 2, **cond)
+        for head in ("logits", "critic"): assert torch.equal(a.infer(toks, ca, head=head), b.infer(toks, cb, head=head)), head

@@ -167,3 +167,38 @@ def test_stream_defaults_agree():
     for name in ("steps", "guidance_until", "critic_until"):
         assert getattr(args, name) == api[name].default == bench[name].default, name
     assert (api["steps"].default, api["guidance_until"].default) == (4, 0.5)
+
+
+def test_stream_freezes_the_collector_while_it_runs(local_pipe):
+    "While DMS.stream runs, the objects made before it are frozen (gc.freeze); once it ends or is closed they are not; freeze_gc=False leaves the collector alone."
+    import gc
+    sr, chunk = 15360, np.zeros(15360, np.float32)
+    run = lambda **kw: local_pipe.stream((chunk for _ in range(4)), sr, steps=1, guidance=0.0, use_critic=False, **kw)
+    assert gc.get_freeze_count() == 0
+    seen = [gc.get_freeze_count() for _ in run()]
+    assert seen and min(seen) > 0 and gc.get_freeze_count() == 0
+    g = run(); next(g)
+    assert gc.get_freeze_count() > 0
+    g.close()                                                    # a player that stops early gives the objects back too
+    assert gc.get_freeze_count() == 0
+    seen = [gc.get_freeze_count() for _ in run(freeze_gc=False)]
+    assert seen and max(seen) == 0
+
+
+def test_stream_warms_the_features_up_before_the_first_chunk(local_pipe):
+    "DMS.stream computes features once before it asks for the first chunk (the filter banks are built then), and the warm-up changes nothing a stream computes."
+    sr, order, feats = 15360, [], local_pipe.audio_features
+    class Recording:
+        fps, dim = feats.fps, feats.dim
+        def __call__(self, wave, sample_rate): order.append("features"); return feats(wave, sample_rate)
+    def chunks():
+        for _ in range(3): order.append("chunk"); yield np.zeros(sr, np.float32)
+    local_pipe.audio_features = Recording()
+    try: list(local_pipe.stream(chunks(), sr, steps=1, guidance=0.0, use_critic=False))
+    finally: local_pipe.audio_features = feats
+    assert order[:2] == ["features", "chunk"], order[:4]
+    wave = np.random.default_rng(5).normal(0, 0.3, 3 * sr).astype(np.float32)
+    cold, warm = FeatureStream(feats, sr, lookahead_s=0.5), FeatureStream(feats, sr, lookahead_s=0.5)
+    warm.warm_up()
+    for i in range(0, len(wave), sr // 2): np.testing.assert_array_equal(cold.push(wave[i:i + sr // 2]), warm.push(wave[i:i + sr // 2]))
+    np.testing.assert_array_equal(cold.finish(), warm.finish())
