@@ -290,8 +290,7 @@ def current_rss_mb() -> float:
 STREAM_STEPS = 4   # the default steps of `DMS.stream` (chapter 10c), which this benchmark times unless told otherwise
 
 def bench_stream(seconds: float = 180.0, chunk_s: float = 1.0, lookahead: float = 1.0, steps: int = STREAM_STEPS,
-                 pretrained=None, seed: int = 0, random_tiny: bool = False, text: str = "a person dances to the music",
-                 freeze_gc: bool = True) -> dict:
+                 pretrained=None, seed: int = 0, random_tiny: bool = False, text: str = "a person dances to the music") -> dict:
     "`DMS.stream` over a beat track fed in `chunk_s` chunks: latency from a chunk's arrival to its motion, RSS over time."
     import numpy as np
     from dms.pipeline import DMS, tiny_random_pipeline
@@ -304,7 +303,7 @@ def bench_stream(seconds: float = 180.0, chunk_s: float = 1.0, lookahead: float 
     def chunks():
         for i in range(0, len(wave), step): arrived.append(time.perf_counter()); yield wave[i:i + step]
     lat, rss, frames, t0 = [], [], 0, time.perf_counter()
-    for piece in pipe.stream(chunks(), sr, text=text, lookahead=lookahead, steps=steps, seed=seed, freeze_gc=freeze_gc):
+    for piece in pipe.stream(chunks(), sr, text=text, lookahead=lookahead, steps=steps, seed=seed):
         lat.append((time.perf_counter() - arrived[-1]) * 1e3); frames += len(piece)
         rss.append((frames / 30.0, current_rss_mb()))
     pct = lambda q: round(float(np.percentile(lat, q)), 1)
@@ -313,8 +312,7 @@ def bench_stream(seconds: float = 180.0, chunk_s: float = 1.0, lookahead: float 
                 motion_s=round(frames / 30.0, 2), wall_s=round(time.perf_counter() - t0, 1), latency_ms_p50=pct(50),
                 latency_ms_p95=pct(95), latency_ms_max=pct(100), rss_mb_first=round(rss[0][1], 1),
                 rss_mb_after_1min=round(mid[0], 1) if mid else None, rss_mb_last=round(rss[-1][1], 1),
-                rss_mb_max=round(max(r for _, r in rss), 1), model="random tiny" if random_tiny else str(pretrained or "bundled"),
-                freeze_gc=freeze_gc)
+                rss_mb_max=round(max(r for _, r in rss), 1), model="random tiny" if random_tiny else str(pretrained or "bundled"))
 
 # %% ../nbs/07a_bench.ipynb #c4f4c4c3
 def _generator_options(p, config: str, steps: int):
@@ -389,10 +387,7 @@ def _add_stream(sub):
     p.add_argument("--chunk-s", type=float, default=1.0, help="seconds of audio per chunk")
     p.add_argument("--lookahead", type=float, default=1.0, help="seconds of audio heard past the motion made")
     _pipeline_options(p, steps=STREAM_STEPS)   # DMS.stream's own default
-    p.add_argument("--no-freeze-gc", action="store_true",
-                   help="leave the cyclic collector's full passes over every object on (DMS.stream(freeze_gc=False))")
-    p.set_defaults(func=lambda a: bench_stream(a.seconds, a.chunk_s, a.lookahead, a.steps, a.pretrained, random_tiny=a.random_tiny,
-                                               freeze_gc=not a.no_freeze_gc))
+    p.set_defaults(func=lambda a: bench_stream(a.seconds, a.chunk_s, a.lookahead, a.steps, a.pretrained, random_tiny=a.random_tiny))
 
 def bench_representation(frames: int = 10_000, codes: str = "gpvc", repeats: int = 3) -> dict:
     "Milliseconds (best of `repeats`) for `motion_features` and `features_to_positions` on `frames` frames of smplx52."

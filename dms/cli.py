@@ -132,11 +132,10 @@ class VideoProcess:
 
 # %% ../nbs/10a_cli.ipynb #150218cb
 def _pipeline(args):
-    """The pipeline `--checkpoint` names. In the `dms` command (`console`), what is loaded by then stays out of the
-    collector's passes (`gc.freeze`) and the collector's thresholds are Python's again."""
+    "The pipeline `--checkpoint` names, loaded (`_startup_done` after it)."
     from dms.pipeline import DMS
     pipe = DMS.from_pretrained(args.checkpoint, device=args.device)
-    if "threshold" in _STARTUP_GC: gc.freeze(); gc.set_threshold(*_STARTUP_GC.pop("threshold"))
+    _startup_done()
     return pipe
 
 def _audio_arg(args):
@@ -241,6 +240,7 @@ def cmd_train(args):
     "Train one part of the pipeline (or `all` of them, in order) from a recipe and save it under --out."
     from dms.recipes import train_part, train_all
     from dms.train import TrainingStopped
+    _startup_done()
     kw = dict(data=args.data, config=args.config, out=args.out, steps=args.steps, seed=args.seed, sets=args.set or (),
               resume=not args.no_resume, progress=not args.quiet,
               body_model=args.body_model, skip_bad=args.skip_bad)
@@ -255,6 +255,7 @@ def cmd_train(args):
 def cmd_prepare(args):
     "Read a dataset once and write its train and test splits as memory-mapped shards (for --data shards:DIR)."
     from dms.recipes import prepare_shards
+    _startup_done()
     counts = prepare_shards(args.data, args.out, seed=args.seed, overwrite=args.overwrite, progress=not args.quiet,
                             body_model=args.body_model, skip_bad=args.skip_bad)
     print(f"wrote {args.out}: " + ", ".join(f"{n} {s} clips" for s, n in counts.items()) + f"; train with --data shards:{args.out}")
@@ -262,6 +263,7 @@ def cmd_prepare(args):
 def cmd_evaluate(args):
     "Generate for every test caption R times and print FID, R-Precision, MM-Dist, Diversity, MModality with 95 % CIs."
     from dms.recipes import evaluate_pipeline
+    _startup_done()
     table = evaluate_pipeline(args.checkpoint, data=args.data, repeats=args.repeats, max_texts=args.max_texts, steps=args.steps,
                               seed=args.seed, device=args.device, out=args.out, progress=not args.quiet,
                               body_model=args.body_model, skip_bad=args.skip_bad, clean_feet=args.clean_feet,
@@ -543,10 +545,14 @@ def exit_now(code: int = 0):
 
 # The cyclic collector's youngest generation is swept after this many new objects (Python's default is 700) while a
 # command starts: importing torch makes about 170 000 objects, and at the default the collector walks all of them in
-# three full passes, about 0.2-0.3 s of `dms demo`. `_pipeline` freezes what is loaded by then and restores the default;
-# commands that load no pipeline (train, prepare, ...) keep the sweep every 100 000 objects.
+# three full passes, about 0.2-0.3 s of `dms demo`. Each command that runs long calls `_startup_done` once its imports
+# are in (`_pipeline`, train, prepare, evaluate); the short ones (info, render, --help) end at the raised threshold.
 STARTUP_GC_THRESHOLD = 100_000
-_STARTUP_GC = {}   # the thresholds `console` replaced, until `_pipeline` gives them back
+_STARTUP_GC = {}   # the thresholds `console` replaced, until `_startup_done` gives them back
+
+def _startup_done():
+    "In the `dms` command, once a command has what it needs loaded: freeze that (`gc.freeze`) and give the collector Python's thresholds back."
+    if "threshold" in _STARTUP_GC: gc.freeze(); gc.set_threshold(*_STARTUP_GC.pop("threshold"))
 
 def console():
     "The `dms` console script: `main()` on the command line (the collector swept less often while it starts), then `exit_now` with its status."

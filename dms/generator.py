@@ -455,7 +455,7 @@ def _inference_copy(model: nn.Module) -> nn.Module:
     for mod in model.modules():
         for v in mod.__dict__.values():
             for t in (v if isinstance(v, (list, tuple)) else [v]):
-                if isinstance(t, torch.Tensor): memo[id(t)] = t
+                if isinstance(t, torch.Tensor) and t.is_mkldnn: memo[id(t)] = t
     return copy.deepcopy(model, memo).eval()
 
 def pack_linears(model: nn.Module) -> nn.Module:

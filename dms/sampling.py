@@ -44,23 +44,15 @@ def filter_logits(logits, top_k: int | None = None, top_p: float | None = None):
     return logits
 
 # %% ../nbs/07_sampling.ipynb #35661aa1
-def _submodules(model) -> list:
-    """`model` and every module under it, by a walk of the `_modules` dicts (a module shared by two parents comes twice).
-    The sampler walks its model twice a sample: this takes about 25 µs for `tiny`, `model.modules()` 45-150 µs."""
-    out, stack = [], [model]
-    while stack:
-        m = stack.pop(); out.append(m)
-        stack.extend(c for c in m._modules.values() if c is not None)
-    return out
-
 def _weights(model) -> list:
-    "Every parameter and buffer of `model` (`_submodules`' walk; a shared one comes once per holder)."
-    return [t for m in _submodules(model) for d in (m._parameters, m._buffers) for t in d.values() if t is not None]
+    """Every parameter and buffer of `model` (one shared by two modules comes twice), read from its modules' dicts in
+    about half the time of `(*model.parameters(), *model.buffers())`, two walks that each keep a set of names."""
+    return [t for m in model.modules() for d in (m._parameters, m._buffers) for t in d.values() if t is not None]
 
 @contextmanager
 def _eval_mode(model):
     "Every module of `model` in eval mode inside; after, the modules that were training train again (none is touched where none was)."
-    training = [m for m in _submodules(model) if m.training]
+    training = [m for m in model.modules() if m.training]
     for m in training: m.training = False
     try: yield
     finally:

@@ -5,8 +5,8 @@ the next second of motion, conditioned on what came before, with a fixed look-ah
 
 # %% ../nbs/10c_stream.ipynb #bcf62b71
 from __future__ import annotations
-import gc, json, math, os, threading, time
-from contextlib import contextmanager, nullcontext
+import json, math, os, time
+from contextlib import contextmanager
 import numpy as np
 import torch
 from fastcore.basics import patch
@@ -20,8 +20,8 @@ from .audio import prepare_wave
 from .pipeline import DMS, timeline_spans
 
 # %% auto #0
-__all__ = ['STAGES', 'stream_spans', 'TokenStream', 'RootStitch', 'FeatureStream', 'StageClock', 'collector_frozen', 'feed',
-           'latency_summary', 'bench_stream']
+__all__ = ['STAGES', 'stream_spans', 'TokenStream', 'RootStitch', 'FeatureStream', 'StageClock', 'feed', 'latency_summary',
+           'bench_stream']
 
 # %% ../nbs/10c_stream.ipynb #67201732
 def _window_end(k: int, per: float) -> int:
@@ -165,26 +165,6 @@ class StageClock:
         if self.rows is not None: self.rows.append(row)
         return row
 
-# %% ../nbs/10c_stream.ipynb #2a7facb7
-_FROZEN = dict(depth=0, ours=False)
-_FROZEN_LOCK = threading.Lock()
-
-@contextmanager
-def collector_frozen():
-    """Inside, the objects that existed on entry are out of the cyclic collector's sight (`gc.freeze`): its full passes
-    then scan only what was made since. With torch loaded a full pass over everything takes 50-120 ms here, the worst
-    chunks of a stream. Nested and concurrent uses are counted and the last one out gives the objects back
-    (`gc.unfreeze`); where something else froze objects before, nothing is touched."""
-    with _FROZEN_LOCK:
-        if _FROZEN["depth"] == 0: _FROZEN["ours"] = gc.get_freeze_count() == 0
-        if _FROZEN["depth"] == 0 and _FROZEN["ours"]: gc.freeze()
-        _FROZEN["depth"] += 1
-    try: yield
-    finally:
-        with _FROZEN_LOCK:
-            _FROZEN["depth"] -= 1
-            if _FROZEN["depth"] == 0 and _FROZEN["ours"]: gc.unfreeze()
-
 # %% ../nbs/10c_stream.ipynb #1cb53a6c
 @patch
 def _stream_piece(self: DMS, state: dict, tokens, clock: StageClock, n_frames: int | None = None) -> Motion | None:
@@ -209,10 +189,8 @@ def _stream_piece(self: DMS, state: dict, tokens, clock: StageClock, n_frames: i
 def stream(self: DMS, chunks, sample_rate: int, text=None, timeline=None, lookahead: float = 1.0, step: float = 1.0,
            steps: int = 4, guidance: float = 6.0, temperature: float = 0.4, seed: int = 0, use_critic: bool = True,
            context: float = 1.5, decode_context: int = 16, decode_lag: int = 2, timings: list | None = None,
-           guidance_until: float = 0.5, critic_until: float = 0.5, audio_share: float | None = None, freeze_gc: bool = True):
-    """Yield consecutive `Motion` pieces as mono audio `chunks` arrive: each `step` s of audio gives the next `step` s of
-    motion, once `lookahead` s more are in. `freeze_gc`: while the stream runs, the objects made before it are out of
-    the cyclic collector's sight (`collector_frozen`), so no chunk waits for a full pass over torch's objects."""
+           guidance_until: float = 0.5, critic_until: float = 0.5, audio_share: float | None = None):
+    "Yield consecutive `Motion` pieces as mono audio `chunks` arrive: each `step` s of audio gives the next `step` s of motion, once `lookahead` s more are in."
     if text is not None and timeline: raise ValueError("stream takes text or timeline, not both")
     if decode_lag < 0: raise ValueError(f"decode_lag must be >= 0 tokens, got {decode_lag}")
     if timeline: cond = dict(conditions=TimelineText(timeline_spans(timeline), self._encode_texts))
@@ -224,26 +202,25 @@ def stream(self: DMS, chunks, sample_rate: int, text=None, timeline=None, lookah
     state = dict(tokens=torch.zeros(1, 0, self.generator.cfg.num_streams, dtype=torch.long, device=self.device), t0=0,
                  shown=0, root=RootStitch(self.codes), context=max(1, int(decode_context)), lag=int(decode_lag))
     clock, done = StageClock(timings), 0
-    with collector_frozen() if freeze_gc else nullcontext():
-        audio.warm_up()                                      # before the first chunk is asked for
-        for chunk in chunks:
-            clock.start()
-            with clock("audio"): f = audio.push(chunk)
-            with clock("sampling"): new = toks.push(f) if len(f) else []
-            pieces = [p for _, t in new if (p := self._stream_piece(state, t, clock)) is not None]
-            done += sum(len(p) for p in pieces)
-            clock.close(audio_s=audio.total / audio.sr, frames=done, pieces=len(pieces))
-            yield from pieces
+    audio.warm_up()                                                 # before the first chunk is asked for
+    for chunk in chunks:
         clock.start()
-        n_frames = audio.num_frames
-        with clock("audio"): tail = audio.finish()
-        with clock("sampling"):
-            new = (toks.push(tail) if len(tail) else []) + toks.finish(math.ceil(n_frames / self.frames_per_token))
+        with clock("audio"): f = audio.push(chunk)
+        with clock("sampling"): new = toks.push(f) if len(f) else []
         pieces = [p for _, t in new if (p := self._stream_piece(state, t, clock)) is not None]
-        last = self._stream_piece(state, state["tokens"][:, :0], clock, n_frames=n_frames)   # the rest, to the end
-        pieces += [] if last is None else [last]
-        clock.close(audio_s=audio.total / audio.sr, frames=done + sum(len(p) for p in pieces), pieces=len(pieces), final=True)
+        done += sum(len(p) for p in pieces)
+        clock.close(audio_s=audio.total / audio.sr, frames=done, pieces=len(pieces))
         yield from pieces
+    clock.start()
+    n_frames = audio.num_frames
+    with clock("audio"): tail = audio.finish()
+    with clock("sampling"):
+        new = (toks.push(tail) if len(tail) else []) + toks.finish(math.ceil(n_frames / self.frames_per_token))
+    pieces = [p for _, t in new if (p := self._stream_piece(state, t, clock)) is not None]
+    last = self._stream_piece(state, state["tokens"][:, :0], clock, n_frames=n_frames)   # the rest, to the end
+    pieces += [] if last is None else [last]
+    clock.close(audio_s=audio.total / audio.sr, frames=done + sum(len(p) for p in pieces), pieces=len(pieces), final=True)
+    yield from pieces
 
 # %% ../nbs/10c_stream.ipynb #3e84e996
 def feed(wave, sample_rate: int, chunk_s: float = 1.0, realtime: bool = False):
@@ -287,7 +264,6 @@ def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 4
                                                           codebook_sizes=g.codebook_sizes, window=g.window)).eval()
     sr, rows, rss = 22050, [], []
     wave = synth_beat_track(seconds=seconds, sample_rate=sr)
-    pipe.audio_features(wave[:2 * sr], sr)   # warm up: the first feature call in a process builds the mel and CQT filter banks
     for piece in pipe.stream(feed(wave, sr, chunk_s, realtime), sr, text="a person dances to the beat", steps=steps,
                              lookahead=lookahead, seed=seed, timings=rows, guidance_until=guidance_until,
                              critic_until=critic_until, audio_share=audio_share):

@@ -98,6 +98,22 @@ def test_demo_in_a_fresh_process_renders_in_a_forked_one(ckpt, tmp_path):
     assert sum(1 for _ in iio.imiter(out / "demo.mp4")) == len(pos) == 30
     assert (out / "demo.html").read_text().count("<html") == 1
 
+def test_startup_collector_threshold_is_given_back_once_the_pipeline_is_in(ckpt):
+    "`console` raises the collector's first threshold while a command starts; `_pipeline` freezes what is loaded and gives Python's thresholds back. Outside `console` nothing is touched."
+    import argparse, gc
+    import dms.cli as cli
+    saved, args = gc.get_threshold(), argparse.Namespace(checkpoint=str(ckpt), device="cpu")
+    cli._pipeline(args)
+    assert gc.get_threshold() == saved and gc.get_freeze_count() == 0             # not started by `console`
+    cli._STARTUP_GC["threshold"] = saved
+    gc.set_threshold(cli.STARTUP_GC_THRESHOLD, *saved[1:])
+    try:
+        cli._pipeline(args)
+        assert gc.get_threshold() == saved and gc.get_freeze_count() > 0 and "threshold" not in cli._STARTUP_GC
+    finally:
+        gc.unfreeze(); gc.set_threshold(*saved); cli._STARTUP_GC.clear()
+
+
 def test_video_process_reports_the_childs_error(tmp_path):
     "A failed render comes back as the render process's own error; close() before render() leaves no file."
     code = f"""

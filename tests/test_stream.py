@@ -169,22 +169,6 @@ def test_stream_defaults_agree():
     assert (api["steps"].default, api["guidance_until"].default) == (4, 0.5)
 
 
-def test_stream_freezes_the_collector_while_it_runs(local_pipe):
-    "While DMS.stream runs, the objects made before it are frozen (gc.freeze); once it ends or is closed they are not; freeze_gc=False leaves the collector alone."
-    import gc
-    sr, chunk = 15360, np.zeros(15360, np.float32)
-    run = lambda **kw: local_pipe.stream((chunk for _ in range(4)), sr, steps=1, guidance=0.0, use_critic=False, **kw)
-    assert gc.get_freeze_count() == 0
-    seen = [gc.get_freeze_count() for _ in run()]
-    assert seen and min(seen) > 0 and gc.get_freeze_count() == 0
-    g = run(); next(g)
-    assert gc.get_freeze_count() > 0
-    g.close()                                                    # a player that stops early gives the objects back too
-    assert gc.get_freeze_count() == 0
-    seen = [gc.get_freeze_count() for _ in run(freeze_gc=False)]
-    assert seen and max(seen) == 0
-
-
 def test_stream_warms_the_features_up_before_the_first_chunk(local_pipe):
     "DMS.stream computes features once before it asks for the first chunk (the filter banks are built then), and the warm-up changes nothing a stream computes."
     sr, order, feats = 15360, [], local_pipe.audio_features
