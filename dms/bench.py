@@ -19,8 +19,8 @@ from .kernels import fused_attention, load_kernels, kernels_error, rand
 # %% auto #0
 __all__ = ['CLOCKS', 'PROMPTS', 'STREAM_STEPS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops',
            'matmul_gflops', 'device_name', 'random_generator', 'bench_sampling', 'peak_rss_mb', 'joint_speed',
-           'join_frames', 'bench_longform', 'current_rss_mb', 'bench_stream', 'bench_representation', 'bench_kernels',
-           'bench_attention', 'bench_noise', 'bench_block', 'main']
+           'join_frames', 'bench_longform', 'current_rss_mb', 'bench_representation', 'bench_kernels',
+           'bench_attention', 'bench_noise', 'bench_block', 'bench_render', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -284,35 +284,12 @@ def bench_longform(seconds: float = 180.0, change_every: float = 20.0, bpm: floa
 # %% ../nbs/07a_bench.ipynb #9e712c79
 def current_rss_mb() -> float:
     "Resident set size of this process now, in MiB (from /proc; 0 where it cannot be read)."
-    try: return int(open("/proc/self/statm").read().split()[1]) * 4096 / 2 ** 20
+    try:
+        with open("/proc/self/statm") as f: return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
     except (OSError, IndexError, ValueError): return 0.0
 
-STREAM_STEPS = 4   # the default steps of `DMS.stream` (chapter 10c), which this benchmark times unless told otherwise
+STREAM_STEPS = 4   # the default steps of `DMS.stream` and of `dms.stream.bench_stream` (chapter 10c), which `stream` times unless told otherwise
 
-def bench_stream(seconds: float = 180.0, chunk_s: float = 1.0, lookahead: float = 1.0, steps: int = STREAM_STEPS,
-                 pretrained=None, seed: int = 0, random_tiny: bool = False, text: str = "a person dances to the music") -> dict:
-    "`DMS.stream` over a beat track fed in `chunk_s` chunks: latency from a chunk's arrival to its motion, RSS over time."
-    import numpy as np
-    from dms.pipeline import DMS, tiny_random_pipeline
-    from dms.audio import synth_beat_track
-    import dms.stream  # noqa: F401  (adds DMS.stream)
-    pipe = tiny_random_pipeline(window=30) if random_tiny else DMS.from_pretrained(pretrained)
-    sr = 16000
-    wave, step = synth_beat_track(bpm=120.0, seconds=seconds, sample_rate=sr, seed=seed), int(round(chunk_s * sr))
-    arrived = []
-    def chunks():
-        for i in range(0, len(wave), step): arrived.append(time.perf_counter()); yield wave[i:i + step]
-    lat, rss, frames, t0 = [], [], 0, time.perf_counter()
-    for piece in pipe.stream(chunks(), sr, text=text, lookahead=lookahead, steps=steps, seed=seed):
-        lat.append((time.perf_counter() - arrived[-1]) * 1e3); frames += len(piece)
-        rss.append((frames / 30.0, current_rss_mb()))
-    pct = lambda q: round(float(np.percentile(lat, q)), 1)
-    mid = [r for s, r in rss if s >= min(60.0, seconds / 3)]
-    return dict(bench="stream", seconds=seconds, chunk_s=chunk_s, lookahead=lookahead, steps=steps, pieces=len(lat),
-                motion_s=round(frames / 30.0, 2), wall_s=round(time.perf_counter() - t0, 1), latency_ms_p50=pct(50),
-                latency_ms_p95=pct(95), latency_ms_max=pct(100), rss_mb_first=round(rss[0][1], 1),
-                rss_mb_after_1min=round(mid[0], 1) if mid else None, rss_mb_last=round(rss[-1][1], 1),
-                rss_mb_max=round(max(r for _, r in rss), 1), model="random tiny" if random_tiny else str(pretrained or "bundled"))
 
 # %% ../nbs/07a_bench.ipynb #c4f4c4c3
 def _generator_options(p, config: str, steps: int):
@@ -381,13 +358,26 @@ def _add_longform(sub):
 def _add_stream(sub):
     p = sub.add_parser("stream", help="DMS.stream over a beat track in chunks: per-chunk latency p50/p95 and RSS",
                        description="Feed --seconds of a synthetic beat track to DMS.stream in --chunk-s chunks (as fast "
-                       "as it consumes them) and time each chunk's arrival to its motion piece. Prints one JSON line "
-                       "last: latency p50/p95/max (ms), RSS (MiB) first, after 1 min, last and max.")
+                       "as it consumes them, or as a microphone would with --realtime) and time each chunk's arrival to "
+                       "its motion piece (dms.stream.bench_stream). Prints one JSON line last: latency p50/p95/max (ms) "
+                       "over the chunks that made motion, RSS (MiB) first, after 1 min, last and max; --out FILE "
+                       "keeps every chunk's row and stage times as well.")
     p.add_argument("--seconds", type=float, default=180.0, help="seconds of audio")
     p.add_argument("--chunk-s", type=float, default=1.0, help="seconds of audio per chunk")
     p.add_argument("--lookahead", type=float, default=1.0, help="seconds of audio heard past the motion made")
+    p.add_argument("--generator", default="bundled", choices=["bundled", *GENERATOR_PRESETS, *PRESET_ALIASES],
+                   help="the pipeline's own generator, or this preset untrained in its place (default bundled)")
+    p.add_argument("--realtime", action="store_true", help="hand each chunk over only when its last sample is due")
+    p.add_argument("--out", default=None, metavar="FILE", help="also write the whole result (every chunk's row) as JSON")
     _pipeline_options(p, steps=STREAM_STEPS)   # DMS.stream's own default
-    p.set_defaults(func=lambda a: bench_stream(a.seconds, a.chunk_s, a.lookahead, a.steps, a.pretrained, random_tiny=a.random_tiny))
+    p.set_defaults(func=_run_stream)
+
+def _run_stream(a) -> dict:
+    "`python -m dms.bench stream`: `dms.stream.bench_stream` under `main`'s threads, without its per-chunk lists."
+    from dms.stream import bench_stream, STREAM_LISTS
+    res = bench_stream("random" if a.random_tiny else a.generator, a.seconds, a.steps, a.chunk_s, a.lookahead, threads=None,
+                       realtime=a.realtime, out=a.out, pretrained=a.pretrained)
+    return {k: v for k, v in res.items() if k not in STREAM_LISTS}
 
 def bench_representation(frames: int = 10_000, codes: str = "gpvc", repeats: int = 3) -> dict:
     "Milliseconds (best of `repeats`) for `motion_features` and `features_to_positions` on `frames` frames of smplx52."
@@ -586,8 +576,50 @@ def _add_block(sub):
     p.add_argument("--until", type=float, default=1.0, help="guidance and critic for this first fraction of the steps")
     p.set_defaults(func=lambda a: bench_block(a.config, a.seconds, a.steps, a.repeats, a.until))
 
+def bench_render(seconds: float = 8.0, size: int = 480, repeats: int = 3, kind: str = "dance") -> dict:
+    """One `render_video` of a `procedural_clip` of `kind` as `dms demo` makes its `.mp4` (two renderers where there are
+    two cores, forked before this process opens a window), then the milliseconds a video frame takes with the sticks
+    as tubes (`TubeFigure`) and instanced (`GlyphFigure`, what `render_video` draws), the two alternating here."""
+    import tempfile
+    from pathlib import Path
+    from dms.procedural import procedural_clip
+    from dms.viewer import GlyphFigure, Scene, TubeFigure, ViewStyle, preload, render_video
+    if int(repeats) < 1: raise ValueError(f"repeats must be >= 1, got {repeats!r}")
+    preload()
+    pos = procedural_clip(kind, seed=0, seconds=seconds).positions                       # (t, 52, 3)
+    style = ViewStyle(multi_samples=ViewStyle().video_multi_samples)                    # the video's look
+    with tempfile.TemporaryDirectory() as d:
+        t = time.perf_counter()
+        render_video(pos, Path(d) / "clip.mp4", size=(size, size), workers=min(2, os.cpu_count() or 1))
+        video_s = time.perf_counter() - t
+    def per_frame(figure) -> float:
+        with Scene(pos, skeleton="smplx52", size=(size, size), style=style, figure=figure, backend="vtk") as sc:
+            sc.image()                                                                 # shaders built
+            t = time.perf_counter()
+            for f in range(sc.num_frames): sc.set_frame(f); sc.image()
+            return (time.perf_counter() - t) * 1e3 / sc.num_frames
+    ms = {"tube": [], "glyph": []}
+    for _ in range(int(repeats)): ms["tube"].append(per_frame(TubeFigure)); ms["glyph"].append(per_frame(GlyphFigure))
+    ratios = sorted(t / g for t, g in zip(ms["tube"], ms["glyph"]))
+    return dict(bench="render", kind=kind, frames=len(pos), size=size, repeats=int(repeats),
+                tube_ms_per_frame=round(statistics.median(ms["tube"]), 2), glyph_ms_per_frame=round(statistics.median(ms["glyph"]), 2),
+                speedup=round(statistics.median(ratios), 2), speedup_range=[round(ratios[0], 2), round(ratios[-1], 2)],
+                video_s=round(video_s, 2), load_avg=round(os.getloadavg()[0], 2))
+
+def _add_render(sub):
+    p = sub.add_parser("render", help="video frames: tubes vs instanced sticks (ms a frame), and one render_video",
+                       description="Write a procedural clip once with render_video (as dms demo writes its .mp4), then "
+                       "render every frame of it with the sticks as tubes (TubeFigure) and instanced (GlyphFigure, "
+                       "render_video's), alternating --repeats times in one process. Prints one JSON line last: ms a "
+                       "frame of each (medians), the speed-up (median ratio of the rounds, and its range), the video's seconds.")
+    p.add_argument("--seconds", type=float, default=8.0, help="seconds of motion (default 8, as dms demo)")
+    p.add_argument("--size", type=int, default=480, help="frame width and height in pixels (default 480, as dms demo)")
+    p.add_argument("--repeats", type=int, default=3, help="rounds of each figure (default 3)")
+    p.add_argument("--kind", default="dance", help="procedural clip kind (dms.procedural.PROCEDURAL_KINDS)")
+    p.set_defaults(func=lambda a: bench_render(a.seconds, a.size, a.repeats, a.kind))
+
 BENCHMARKS = [_add_sampling, _add_longform, _add_stream, _add_representation, _add_shards, _add_kernels, _add_attention,
-              _add_noise, _add_block]   # append a function(subparsers) to add a benchmark
+              _add_noise, _add_block, _add_render]   # append a function(subparsers) to add a benchmark
 
 def main(argv=None) -> dict:
     "Entry point of `python -m dms.bench`."

@@ -20,8 +20,8 @@ from .audio import prepare_wave
 from .pipeline import DMS, timeline_spans
 
 # %% auto #0
-__all__ = ['STAGES', 'stream_spans', 'TokenStream', 'RootStitch', 'FeatureStream', 'StageClock', 'feed', 'latency_summary',
-           'bench_stream']
+__all__ = ['STAGES', 'STREAM_LISTS', 'stream_spans', 'TokenStream', 'RootStitch', 'FeatureStream', 'StageClock', 'feed',
+           'latency_summary', 'bench_stream']
 
 # %% ../nbs/10c_stream.ipynb #67201732
 def _window_end(k: int, per: float) -> int:
@@ -242,35 +242,52 @@ def latency_summary(rows: list) -> dict:
         out[k] = dict(p50=float(np.percentile(v, 50)), p95=float(np.percentile(v, 95)), max=float(v.max()))
     return dict(chunks=len(made), **out)
 
-def _rss_mb() -> float | None:
-    "Resident memory of this process (MB), from /proc (Linux); None elsewhere."
-    try:
-        with open("/proc/self/statm") as f: return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except (OSError, ValueError, IndexError): return None
-
 # %% ../nbs/10c_stream.ipynb #2993adcf
+STREAM_LISTS = ("summary", "rss_mb", "rows")   # the result's per-chunk parts; `python -m dms.bench stream` prints the rest
+
 def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 4, chunk_s: float = 1.0,
-                 lookahead: float = 1.0, threads: int = 1, realtime: bool = False, out=None, seed: int = 0,
-                 guidance_until: float = 0.5, critic_until: float = 0.5, audio_share: float | None = None) -> dict:
-    "Latency per chunk of `DMS.stream` on `seconds` of `synth_beat_track`: the bundled pipeline, its generator swapped for an untrained `generator` preset ('bundled': keep it)."
+                 lookahead: float = 1.0, threads: int | None = 1, realtime: bool = False, out=None, seed: int = 0,
+                 guidance_until: float = 0.5, critic_until: float = 0.5, audio_share: float | None = None,
+                 pretrained=None, text: str = "a person dances to the beat", sample_rate: int = 22050) -> dict:
+    """Latency per chunk of `DMS.stream` over `seconds` of `synth_beat_track` fed in `chunk_s` chunks, and memory as it
+    runs. `generator`: 'bundled' keeps the pipeline's own (`pretrained`: a pipeline folder, default the bundled one), a
+    preset name puts that preset untrained in its place (its speed does not depend on its weights), 'random' is
+    `tiny_random_pipeline` (every part random and tiny: the mechanics only). `threads`: torch's threads while it runs
+    (None: leave them). Headline figures first, then `STREAM_LISTS`; the whole result goes to the JSON file `out`."""
     from dms.audio import synth_beat_track
+    from dms.bench import current_rss_mb
     from dms.generator import generator_config
-    torch.set_num_threads(int(threads))
-    pipe = DMS.from_pretrained()
-    if generator != "bundled":   # the speed of a preset does not depend on its weights
-        g = pipe.generator.cfg
-        torch.manual_seed(seed)
-        pipe.generator = MotionGenerator(generator_config(generator, text_dim=g.text_dim, audio_dim=g.audio_dim,
-                                                          codebook_sizes=g.codebook_sizes, window=g.window)).eval()
-    sr, rows, rss = 22050, [], []
-    wave = synth_beat_track(seconds=seconds, sample_rate=sr)
-    for piece in pipe.stream(feed(wave, sr, chunk_s, realtime), sr, text="a person dances to the beat", steps=steps,
-                             lookahead=lookahead, seed=seed, timings=rows, guidance_until=guidance_until,
-                             critic_until=critic_until, audio_share=audio_share):
-        rss.append((rows[-1]["audio_s"], _rss_mb()))
-    res = dict(generator=generator, seconds=seconds, steps=steps, guidance_until=guidance_until, critic_until=critic_until,
-               audio_share=audio_share, chunk_s=chunk_s, lookahead=lookahead, threads=threads,
-               realtime=realtime, summary=latency_summary(rows), rss_mb=rss, rows=rows)
+    from dms.pipeline import tiny_random_pipeline
+    if threads is not None and int(threads) < 1: raise ValueError(f"threads must be >= 1 or None, got {threads!r}")
+    if generator == "random": pipe = tiny_random_pipeline(window=30)
+    else:
+        pipe = DMS.from_pretrained(pretrained)
+        if generator != "bundled":
+            g = pipe.generator.cfg
+            torch.manual_seed(seed)
+            pipe.generator = MotionGenerator(generator_config(generator, text_dim=g.text_dim, audio_dim=g.audio_dim,
+                                                              codebook_sizes=g.codebook_sizes, window=g.window)).eval()
+    rows, rss, n, before = [], [], 0, torch.get_num_threads()
+    wave = synth_beat_track(seconds=seconds, sample_rate=sample_rate, seed=seed)
+    if threads is not None: torch.set_num_threads(int(threads))
+    t0 = time.perf_counter()
+    try:
+        for piece in pipe.stream(feed(wave, sample_rate, chunk_s, realtime), sample_rate, text=text, steps=steps,
+                                 lookahead=lookahead, seed=seed, timings=rows, guidance_until=guidance_until,
+                                 critic_until=critic_until, audio_share=audio_share):
+            n += 1; rss.append((rows[-1]["audio_s"], current_rss_mb()))   # the chunk's row is in before its pieces
+    finally: torch.set_num_threads(before)
+    wall_s, summary = time.perf_counter() - t0, latency_summary(rows)
+    later = [r for s, r in rss if s >= min(60.0, seconds / 3)]            # after the first minute (or third)
+    lat = summary["wall_ms"]
+    res = dict(bench="stream", model=generator if pretrained is None else f"{generator} ({pretrained})", seconds=seconds,
+               steps=steps, guidance_until=guidance_until, critic_until=critic_until, audio_share=audio_share,
+               chunk_s=chunk_s, lookahead=lookahead, threads=threads or before, realtime=realtime, pieces=n,
+               motion_s=round(rows[-1]["frames"] / pipe.fps, 2), wall_s=round(wall_s, 1),
+               latency_ms_p50=round(lat["p50"], 1), latency_ms_p95=round(lat["p95"], 1), latency_ms_max=round(lat["max"], 1),
+               rss_mb_first=round(rss[0][1], 1), rss_mb_after_1min=round(later[0], 1) if later else None,
+               rss_mb_last=round(rss[-1][1], 1), rss_mb_max=round(max(r for _, r in rss), 1),
+               summary=summary, rss_mb=rss, rows=rows)
     if out is not None:
         with open(out, "w") as f: json.dump(res, f)
     return res

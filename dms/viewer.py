@@ -15,8 +15,8 @@ from .core import check_array, to_numpy, atomic_write
 # %% auto #0
 __all__ = ['PART_NAMES', 'FIGURES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets',
            'offscreen_pyvista', 'blend_color', 'add_shaded', 'TubeFigure', 'CameraView', 'Canvas', 'Scene',
-           'render_png', 'render_frames', 'MannequinFigure', 'SticksInMannequin', 'video_frames', 'render_video',
-           'preload', 'embed_video', 'playback_controls', 'show']
+           'render_png', 'render_frames', 'MannequinFigure', 'SticksInMannequin', 'GlyphFigure', 'video_frames',
+           'render_video', 'preload', 'embed_video', 'playback_controls', 'show']
 
 # %% ../nbs/09_viewer.ipynb #e2b10bbc
 from .skeleton import PARTS
@@ -202,6 +202,17 @@ class CameraView:
     up: tuple
     view_angle: float
 
+def _mesh_actor(mapper, color, lighting: bool = True, line_width: float = 1.0):
+    "A vtkActor of `mapper` with the look pyvista's `add_mesh` gives (`color`: name '#rrggbb' or RGB floats)."
+    from vtkmodules.vtkRenderingCore import vtkActor
+    actor = vtkActor(); actor.SetMapper(mapper)
+    prop = actor.GetProperty()
+    prop.SetColor(*_rgb8(blend_color(color, 0.0) if isinstance(color, str) else color))
+    prop.SetAmbient(0.0); prop.SetDiffuse(1.0); prop.SetSpecular(0.0); prop.SetSpecularPower(100.0)   # pyvista's defaults,
+    prop.SetInterpolationToFlat()                                                                    # flat unless smooth_shading
+    prop.SetPointSize(5.0); prop.SetLineWidth(float(line_width)); prop.SetLighting(bool(lighting))
+    return actor
+
 class Canvas:
     "A bare off-screen VTK window set up as a default pyvista `Plotter` (the subset `Scene` and its figures use)."
     def __init__(self, size, multi_samples: int = 0):
@@ -222,18 +233,13 @@ class Canvas:
 
     def add_mesh(self, data, color, lighting: bool = True, line_width: float = 1.0, smooth_shading: bool = False):
         "Add a vtkPolyData or an algorithm (its output) in one `color` (name '#rrggbb' or RGB floats); return the actor."
-        from vtkmodules.vtkRenderingCore import vtkActor, vtkDataSetMapper
+        from vtkmodules.vtkRenderingCore import vtkDataSetMapper
         if smooth_shading: raise ValueError("Canvas.add_mesh: smooth_shading needs pyvista; use add_shaded (point normals + Phong)")
         mapper = vtkDataSetMapper()
         if hasattr(data, "GetOutputPort"): mapper.SetInputConnection(data.GetOutputPort())
         else: mapper.SetInputData(data)
         mapper.ScalarVisibilityOff(); mapper.InterpolateScalarsBeforeMappingOn()
-        actor = vtkActor(); actor.SetMapper(mapper)
-        prop = actor.GetProperty()
-        prop.SetColor(*_rgb8(blend_color(color, 0.0) if isinstance(color, str) else color))
-        prop.SetAmbient(0.0); prop.SetDiffuse(1.0); prop.SetSpecular(0.0); prop.SetSpecularPower(100.0)   # pyvista's defaults,
-        prop.SetInterpolationToFlat()                                                                    # flat unless smooth_shading
-        prop.SetPointSize(5.0); prop.SetLineWidth(float(line_width)); prop.SetLighting(bool(lighting))
+        actor = _mesh_actor(mapper, color, lighting, line_width)
         self.renderer.AddActor(actor)
         return actor
 
@@ -462,6 +468,51 @@ class SticksInMannequin:
 
 FIGURES = {"sticks": TubeFigure, "mannequin": MannequinFigure, "both": SticksInMannequin}   # Scene(figure=NAME)
 
+# %% ../nbs/09_viewer.ipynb #d38fbf61
+class GlyphFigure:
+    """`TubeFigure`'s sticks drawn by instancing (`vtkGlyph3DMapper`): a sphere per joint and a capped cylinder per bone,
+    each a copy of one shape placed, turned and stretched by the mapper. A frame then hands VTK the joint positions and
+    the bone vectors instead of new tubes and spheres. The look is `TubeFigure`'s (a cylinder's facets may sit turned
+    about its axis); vtk.js pages (`dms.webscene`) cannot show instanced shapes and keep `TubeFigure`."""
+    def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0):
+        from vtkmodules.vtkCommonTransforms import vtkTransform
+        from vtkmodules.vtkFiltersGeneral import vtkTransformPolyDataFilter
+        from vtkmodules.vtkFiltersSources import vtkCylinderSource, vtkSphereSource
+        from vtkmodules.vtkRenderingCore import vtkGlyph3DMapper
+        pv = offscreen_pyvista()
+        self.bones, self.joints = [], []                 # (bones (m, 2), PolyData) and (joint ids, PolyData) per part
+        def add(points, source, color, bones: bool):
+            m = vtkGlyph3DMapper(); m.SetInputData(points); m.SetSourceConnection(source.GetOutputPort()); m.ScalarVisibilityOff()
+            if bones:   # the unit cylinder's x axis turned to the bone, stretched to its length
+                m.SetOrientationModeToDirection(); m.SetOrientationArray("bone"); m.SetScaleModeToScaleByVectorComponents(); m.SetScaleArray("stretch")
+            else: m.ScalingOff()
+            actor = _mesh_actor(m, blend_color(color, fade)); actor.GetProperty().SetInterpolationToPhong()
+            plotter.renderer.AddActor(actor)
+        for part in range(3):
+            jids = np.flatnonzero(track.parts == part)
+            pb = track.bones[track.parts[track.bones[:, 1]] == part]              # a bone belongs to its child's part
+            if len(pb):
+                cyl = vtkCylinderSource(); cyl.SetResolution(style.tube_sides); cyl.SetHeight(1.0); cyl.CappingOn()
+                cyl.SetRadius(style.bone_radius[part] * scale)
+                along_x = vtkTransform(); along_x.Translate(0.5, 0.0, 0.0); along_x.RotateZ(-90.0)   # y in [-.5, .5] -> x in [0, 1]
+                unit = vtkTransformPolyDataFilter(); unit.SetInputConnection(cyl.GetOutputPort()); unit.SetTransform(along_x)
+                pd = pv.PolyData(np.zeros((len(pb), 3), np.float32))
+                pd.point_data["bone"] = pd.point_data["stretch"] = np.ones((len(pb), 3), np.float32)
+                add(pd, unit, style.part_colors[part], bones=True); self.bones.append((pb, pd))
+            if len(jids):
+                sphere = vtkSphereSource(); sphere.SetRadius(style.joint_radius[part] * scale)
+                sphere.SetThetaResolution(style.sphere_resolution); sphere.SetPhiResolution(max(style.sphere_resolution - 2, 4))
+                pd = pv.PolyData(np.zeros((len(jids), 3), np.float32))
+                add(pd, sphere, style.joint_colors[part], bones=False); self.joints.append((jids, pd))
+
+    def set_pose(self, pose: np.ndarray):
+        "Move every sphere to its joint of `pose` (j, 3) and every cylinder from a bone's parent to its child."
+        for pb, pd in self.bones:
+            start, bone = pose[pb[:, 0]], pose[pb[:, 1]] - pose[pb[:, 0]]                  # (m, 3)
+            stretch = np.ones_like(bone); stretch[:, 0] = np.linalg.norm(bone, axis=1)
+            pd.points = start; pd.point_data["bone"] = bone; pd.point_data["stretch"] = stretch
+        for jids, pd in self.joints: pd.points = pose[jids]
+
 # %% ../nbs/09_viewer.ipynb #548235e5
 def _round16(size) -> tuple:
     return tuple(max(16, int(round(s / 16)) * 16) for s in size)
@@ -529,7 +580,8 @@ def render_video(motions, path, fps: float | None = None, size=(480, 480), skele
                  crf: int = 17, preset: str = "veryfast", threads: int = 1, workers: int = 1, **scene_kw) -> Path:
     """Render `motions` to an `.mp4` or `.gif` video at `fps` (default: the fastest motion's fps); return the path.
     The `.mp4` is H.264 at constant quality `crf` with x264's `preset`, on `threads` encoder threads; `workers` > 1
-    renders the frames in that many processes (`video_frames`: the same file, faster where the cores are free)."""
+    renders the frames in that many processes (`video_frames`: the same file, faster where the cores are free). The
+    sticks are `GlyphFigure`'s unless `figure` names another (`Scene`'s 'sticks' is `TubeFigure`, the same look)."""
     import imageio.v2 as iio2
     path = Path(path)
     suffix = path.suffix.lower()
@@ -541,6 +593,7 @@ def render_video(motions, path, fps: float | None = None, size=(480, 480), skele
     style = scene_kw.pop("style", None) or ViewStyle()
     style = dataclasses.replace(style, multi_samples=style.video_multi_samples)
     scene_kw.setdefault("backend", "auto")
+    if scene_kw.get("figure") is None: scene_kw["figure"] = GlyphFigure        # instanced: the frames' VTK work shrinks
     scene_kw.update(skeleton=skeleton, fps=fps, size=size, style=style)
     rate = shared_clock(as_tracks(motions, skeleton, fps, scene_kw.get("names")), fps)[0]
     try:

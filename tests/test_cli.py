@@ -132,6 +132,30 @@ w = VideoProcess({str(tmp_path / 'b.mp4')!r}); w.close(); print(w.proc.exitcode)
     assert first.startswith(f"rendering {tmp_path / 'a.mp4'} failed: ") and "no error" not in first, first
     assert second == "0" and not (tmp_path / "a.mp4").exists() and not (tmp_path / "b.mp4").exists()
 
+def test_forked_writers_report_success_errors_and_deaths():
+    "The render process writes each page in a forked child (`_forked`): '' when it returned, its error, or how it died."
+    import os
+    from dms.cli import _forked, _forked_result
+    def boom(x): raise ValueError(f"bad {x}")
+    jobs = [_forked(lambda: None), _forked(boom, 3), _forked(os._exit, 3)]
+    assert [_forked_result(j) for j in jobs] == ["", "ValueError: bad 3", "a forked writer ended with wait status 768"]
+
+def test_video_process_reports_a_failed_page(tmp_path):
+    "A page that cannot be written (its folder is gone) comes back as the render process's error while the video is still made."
+    code = f"""
+import numpy as np
+from types import SimpleNamespace as NS
+from dms.cli import VideoProcess
+from dms.procedural import procedural_clip
+v = VideoProcess({str(tmp_path / 'a.mp4')!r}, {str(tmp_path / 'no' / 'a.html')!r})
+v.render(NS(positions=procedural_clip("wave", seconds=1.0).positions, fps=30.0))
+try: v.wait(); print("no error")
+except RuntimeError as e: print(e)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "failed: " in r.stdout and "no error" not in r.stdout and (tmp_path / "a.mp4").exists(), r.stdout
+
 @pytest.mark.parametrize("argv, message", [
     (["generate", "--text", "walks", "--out", "x.obj"], "unknown format '.obj'"),
     (["generate", "--audio", "no_such.wav", "--out", "x.npy"], "no such file"),

@@ -169,6 +169,21 @@ def test_stream_defaults_agree():
     assert (api["steps"].default, api["guidance_until"].default) == (4, 0.5)
 
 
+def test_bench_stream_command_is_the_stream_chapters_benchmark(tmp_path, capsys):
+    "`python -m dms.bench stream` runs `dms.stream.bench_stream` (one benchmark, not two): its headline JSON on stdout, every chunk's row in --out, torch's threads left as they were."
+    import json
+    from dms.bench import main
+    from dms.stream import STREAM_LISTS
+    before = torch.get_num_threads()
+    res = main(["stream", "--random-tiny", "--seconds", "3", "--steps", "1", "--out", str(tmp_path / "s.json")])
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed == res and not set(STREAM_LISTS) & set(res), sorted(res)
+    assert (res["model"], res["motion_s"], torch.get_num_threads()) == ("random", 3.0, before)
+    full = json.loads((tmp_path / "s.json").read_text())
+    assert [r["pieces"] for r in full["rows"][:-1]] == [0, 1, 1] and full["rows"][-1]["final"]
+    assert res["latency_ms_p50"] == round(full["summary"]["wall_ms"]["p50"], 1)
+
+
 def test_stream_warms_the_features_up_before_the_first_chunk(local_pipe):
     "DMS.stream computes features once before it asks for the first chunk (the filter banks are built then), and the warm-up changes nothing a stream computes."
     sr, order, feats = 15360, [], local_pipe.audio_features

@@ -87,13 +87,25 @@ def test_mp4_encoder_settings_reach_x264(tmp_path, clip):
 def test_mp4_is_as_faithful_as_the_old_encoder_settings(tmp_path, clip):
     "Decoded frames against the rendered ones: the fast default loses no more than medium/crf 20 did (0.5 dB slack)."
     import imageio.v2 as iio2
-    ref = viewer.render_frames(clip, size=(160, 160), style=viewer.ViewStyle(multi_samples=viewer.ViewStyle().video_multi_samples))
+    ref = viewer.render_frames(clip, size=(160, 160), style=viewer.ViewStyle(multi_samples=viewer.ViewStyle().video_multi_samples),
+                               figure=viewer.GlyphFigure)   # the video's own sticks: only the encoder differs
     def decoded(path):
         with iio2.get_reader(path) as r: return np.stack([r.get_data(i) for i in range(len(clip))])
     new = decoded(viewer.render_video(clip, tmp_path / "new.mp4", size=(160, 160)))
     old = decoded(viewer.render_video(clip, tmp_path / "old.mp4", size=(160, 160), quality=6, preset="medium", threads=0))
     assert new.shape == ref.shape == (len(clip), 160, 160, 3)
     assert _psnr(new, ref) > 30 and _psnr(new, ref) >= _psnr(old, ref) - 0.5
+
+
+def test_videos_draw_the_sticks_instanced_unless_told(tmp_path, clip, monkeypatch):
+    "render_video's sticks are GlyphFigure's by default (instanced, fewer VTK steps a frame); figure='sticks' keeps the tubes."
+    made = []
+    for cls in (viewer.GlyphFigure, viewer.TubeFigure):
+        monkeypatch.setattr(cls, "__init__", lambda self, *a, _init=cls.__init__, _name=cls.__name__, **k:
+                            made.append(_name) or _init(self, *a, **k))
+    viewer.render_video(clip, tmp_path / "a.mp4", size=(64, 64))
+    viewer.render_video(clip, tmp_path / "b.mp4", size=(64, 64), figure="sticks")
+    assert made == ["GlyphFigure", "TubeFigure"], made
 
 
 def test_mp4_encoder_arguments_are_checked(tmp_path, clip):
