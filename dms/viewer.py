@@ -105,7 +105,7 @@ class ViewStyle:
     bone_radius: tuple = (0.018, 0.0055, 0.0055)  # tube radius per part (m, for a 1.7 m figure)
     joint_radius: tuple = (0.026, 0.0085, 0.0085)  # sphere radius per part (m)
     tube_sides: int = 8                           # polygon sides of a bone tube (HTML size grows with it)
-    sphere_resolution: int = 10                   # theta resolution of a joint sphere
+    sphere_resolution: tuple = (10, 6, 6)         # theta resolution of a joint sphere per part (an int: all parts)
     background: str = "#ffffff"                   # window background
     mesh_opacity: float = 0.45                    # the mannequin drawn over the sticks (figure='both')
     floor_color: str = "#eeeeee"                  # floor plane
@@ -119,6 +119,13 @@ class ViewStyle:
     zoom: float = 1.0                             # > 1 moves the camera closer
     multi_samples: int = 4                        # MSAA samples for stills (llvmpipe: each doubles the render time)
     video_multi_samples: int = 0                  # MSAA samples for video frames (0: about 2x faster than 8)
+
+    def __post_init__(self):
+        res = self.sphere_resolution
+        res = (res,) * 3 if isinstance(res, (int, np.integer)) and not isinstance(res, bool) else tuple(res)
+        if len(res) != 3 or not all(isinstance(r, (int, np.integer)) and not isinstance(r, bool) and r >= 3 for r in res):
+            raise ValueError(f"sphere_resolution must be an int >= 3 or one per part (body, left hand, right hand), got {self.sphere_resolution!r}")
+        object.__setattr__(self, "sphere_resolution", tuple(int(r) for r in res))
 
 # %% ../nbs/09_viewer.ipynb #c160b4a5
 def lane_offsets(tracks: Sequence[Track], layout: str = "side", gap: float = 0.6) -> np.ndarray:
@@ -156,11 +163,18 @@ def add_shaded(plotter, algorithm, color):
     actor.GetProperty().SetInterpolationToPhong()          # raw VTK: works on a pyvista Plotter and on a Canvas
     return actor
 
+def _joint_sphere(style: ViewStyle, part: int, scale: float):
+    "The vtkSphereSource of a joint of `part` (0 body, 1 left hand, 2 right hand): its `style` radius times `scale`, its resolution."
+    from vtkmodules.vtkFiltersSources import vtkSphereSource
+    res = style.sphere_resolution[part]
+    sphere = vtkSphereSource(); sphere.SetRadius(style.joint_radius[part] * scale)
+    sphere.SetThetaResolution(res); sphere.SetPhiResolution(max(res - 2, 4))
+    return sphere
+
 class TubeFigure:
     "Tubes + spheres for one pose of one track, in three part colours; `set_pose` moves it in place."
     def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0):
         from vtkmodules.vtkFiltersCore import vtkTubeFilter, vtkGlyph3D   # not `import vtk`: it loads all 150 VTK libraries
-        from vtkmodules.vtkFiltersSources import vtkSphereSource
         pv = offscreen_pyvista()
         self.polys = []                        # (part joint ids, joint PolyData, bone PolyData)
         bones = track.bones
@@ -176,8 +190,7 @@ class TubeFigure:
                 tube.SetRadius(style.bone_radius[part] * scale); tube.CappingOn()
                 add_shaded(plotter, tube, blend_color(style.part_colors[part], fade))   # the tube filter makes normals
             if joint_pd is not None:
-                sphere = vtkSphereSource(); sphere.SetRadius(style.joint_radius[part] * scale)
-                sphere.SetThetaResolution(style.sphere_resolution); sphere.SetPhiResolution(max(style.sphere_resolution - 2, 4))
+                sphere = _joint_sphere(style, part, scale)          # held while connected: a bare output port keeps no source
                 glyph = vtkGlyph3D(); glyph.SetInputData(joint_pd); glyph.SetSourceConnection(sphere.GetOutputPort())
                 glyph.ScalingOff()
                 add_shaded(plotter, glyph, blend_color(style.joint_colors[part], fade))   # glyphs copy the sphere's normals
@@ -469,6 +482,22 @@ class SticksInMannequin:
 FIGURES = {"sticks": TubeFigure, "mannequin": MannequinFigure, "both": SticksInMannequin}   # Scene(figure=NAME)
 
 # %% ../nbs/09_viewer.ipynb #d38fbf61
+class _Instances:
+    "A vtkPolyData of `n` points carrying float32 3-vectors `names`, written through numpy views (`touch` after writing)."
+    def __init__(self, n: int, *names):
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        from vtkmodules.vtkCommonCore import vtkPoints
+        from vtkmodules.vtkCommonDataModel import vtkPolyData
+        self.pd, self.views, self._vtk = vtkPolyData(), {}, []
+        for name in ("points", *names):
+            a = np.ones((n, 3), np.float32); arr = numpy_to_vtk(a, deep=False)   # shares `a`'s memory
+            self.views[name] = a; self._vtk.append(arr)
+            if name == "points": pts = vtkPoints(); pts.SetData(arr); self.pd.SetPoints(pts); self._vtk.append(pts)
+            else: arr.SetName(name); self.pd.GetPointData().AddArray(arr)
+    def touch(self):
+        for obj in self._vtk: obj.Modified()
+        self.pd.Modified()
+
 class GlyphFigure:
     """`TubeFigure`'s sticks drawn by instancing (`vtkGlyph3DMapper`): a sphere per joint and a capped cylinder per bone,
     each a copy of one shape placed, turned and stretched by the mapper. A frame then hands VTK the joint positions and
@@ -477,12 +506,11 @@ class GlyphFigure:
     def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0):
         from vtkmodules.vtkCommonTransforms import vtkTransform
         from vtkmodules.vtkFiltersGeneral import vtkTransformPolyDataFilter
-        from vtkmodules.vtkFiltersSources import vtkCylinderSource, vtkSphereSource
+        from vtkmodules.vtkFiltersSources import vtkCylinderSource
         from vtkmodules.vtkRenderingCore import vtkGlyph3DMapper
-        pv = offscreen_pyvista()
-        self.bones, self.joints = [], []                 # (bones (m, 2), PolyData) and (joint ids, PolyData) per part
-        def add(points, source, color, bones: bool):
-            m = vtkGlyph3DMapper(); m.SetInputData(points); m.SetSourceConnection(source.GetOutputPort()); m.ScalarVisibilityOff()
+        self.bones, self.joints = [], []                 # (bones (m, 2), _Instances) and (joint ids, _Instances) per part
+        def add(points: _Instances, source, color, bones: bool):
+            m = vtkGlyph3DMapper(); m.SetInputData(points.pd); m.SetSourceConnection(source.GetOutputPort()); m.ScalarVisibilityOff()
             if bones:   # the unit cylinder's x axis turned to the bone, stretched to its length
                 m.SetOrientationModeToDirection(); m.SetOrientationArray("bone"); m.SetScaleModeToScaleByVectorComponents(); m.SetScaleArray("stretch")
             else: m.ScalingOff()
@@ -496,22 +524,21 @@ class GlyphFigure:
                 cyl.SetRadius(style.bone_radius[part] * scale)
                 along_x = vtkTransform(); along_x.Translate(0.5, 0.0, 0.0); along_x.RotateZ(-90.0)   # y in [-.5, .5] -> x in [0, 1]
                 unit = vtkTransformPolyDataFilter(); unit.SetInputConnection(cyl.GetOutputPort()); unit.SetTransform(along_x)
-                pd = pv.PolyData(np.zeros((len(pb), 3), np.float32))
-                pd.point_data["bone"] = pd.point_data["stretch"] = np.ones((len(pb), 3), np.float32)
-                add(pd, unit, style.part_colors[part], bones=True); self.bones.append((pb, pd))
+                inst = _Instances(len(pb), "bone", "stretch")                     # stretch: (length, 1, 1)
+                add(inst, unit, style.part_colors[part], bones=True); self.bones.append((pb, inst))
             if len(jids):
-                sphere = vtkSphereSource(); sphere.SetRadius(style.joint_radius[part] * scale)
-                sphere.SetThetaResolution(style.sphere_resolution); sphere.SetPhiResolution(max(style.sphere_resolution - 2, 4))
-                pd = pv.PolyData(np.zeros((len(jids), 3), np.float32))
-                add(pd, sphere, style.joint_colors[part], bones=False); self.joints.append((jids, pd))
+                inst = _Instances(len(jids))
+                add(inst, _joint_sphere(style, part, scale), style.joint_colors[part], bones=False); self.joints.append((jids, inst))
 
     def set_pose(self, pose: np.ndarray):
         "Move every sphere to its joint of `pose` (j, 3) and every cylinder from a bone's parent to its child."
-        for pb, pd in self.bones:
-            start, bone = pose[pb[:, 0]], pose[pb[:, 1]] - pose[pb[:, 0]]                  # (m, 3)
-            stretch = np.ones_like(bone); stretch[:, 0] = np.linalg.norm(bone, axis=1)
-            pd.points = start; pd.point_data["bone"] = bone; pd.point_data["stretch"] = stretch
-        for jids, pd in self.joints: pd.points = pose[jids]
+        for pb, inst in self.bones:
+            v = inst.views
+            v["points"][:] = pose[pb[:, 0]]
+            np.subtract(pose[pb[:, 1]], v["points"], out=v["bone"])
+            v["stretch"][:, 0] = np.linalg.norm(v["bone"], axis=1)
+            inst.touch()
+        for jids, inst in self.joints: inst.views["points"][:] = pose[jids]; inst.touch()
 
 # %% ../nbs/09_viewer.ipynb #548235e5
 def _round16(size) -> tuple:
