@@ -14,13 +14,14 @@ from einops import rearrange
 from .generator import (GeneratorConfig, MotionGenerator, generator_config, sinusoid, FeedForward, CrossAttention,
                            GENERATOR_PRESETS, PRESET_ALIASES, apply_linear, pack_linears, attend, fuse_attention)
 from .sampling import (sample, noise_generator, SampleConfig, resolve_kernels, packed_copy, product_kernels, KERNELS)
+from .core import current_rss_mb
 from .kernels import fused_attention, load_kernels, kernels_error, rand
 
 # %% auto #0
 __all__ = ['CLOCKS', 'PROMPTS', 'STREAM_STEPS', 'BENCHMARKS', 'CausalBlock', 'ARBaseline', 'ar_sample', 'count_flops',
            'matmul_gflops', 'device_name', 'random_generator', 'bench_sampling', 'peak_rss_mb', 'joint_speed',
-           'join_frames', 'bench_longform', 'current_rss_mb', 'bench_representation', 'bench_kernels',
-           'bench_attention', 'bench_noise', 'bench_block', 'bench_render', 'main']
+           'join_frames', 'bench_longform', 'bench_representation', 'bench_kernels', 'bench_attention', 'bench_noise',
+           'bench_block', 'bench_render', 'main']
 
 # %% ../nbs/07a_bench.ipynb #c94e67bf
 class CausalBlock(nn.Module):
@@ -282,12 +283,6 @@ def bench_longform(seconds: float = 180.0, change_every: float = 20.0, bpm: floa
                 seams_within_range=bool(len(seam) == 0 or seam.max() <= inside.max()))
 
 # %% ../nbs/07a_bench.ipynb #9e712c79
-def current_rss_mb() -> float:
-    "Resident set size of this process now, in MiB (from /proc; 0 where it cannot be read)."
-    try:
-        with open("/proc/self/statm") as f: return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
-    except (OSError, IndexError, ValueError): return 0.0
-
 STREAM_STEPS = 4   # the default steps of `DMS.stream` and of `dms.stream.bench_stream` (chapter 10c), which `stream` times unless told otherwise
 
 

@@ -98,10 +98,11 @@ def _render_child(conn, paths: list, parent_end):
     try:
         # the pages in processes of their own, forked before this one opens a window: each fills the cores' idle moments
         # while the video renders (the main process only waits now, so the frames are shared with a second renderer)
-        pages = [_forked(export_html, msg[0], p, fps=msg[1]) for p in paths if p.endswith(".html")]
-        for p in paths:
-            if not p.endswith(".html"): render_video(msg[0], p, fps=msg[1], workers=min(2, os.cpu_count() or 1))
-        errors = [e for e in map(_forked_result, pages) if e]
+        pages, errors = [_forked(export_html, msg[0], p, fps=msg[1]) for p in paths if p.endswith(".html")], []
+        try:
+            for p in paths:
+                if not p.endswith(".html"): render_video(msg[0], p, fps=msg[1], workers=min(2, os.cpu_count() or 1))
+        finally: errors = [e for e in map(_forked_result, pages) if e]    # every page waited for, even after a failed video
         conn.send(errors[0] if errors else True)
     except BaseException as e: conn.send(f"{type(e).__name__}: {e}")
 

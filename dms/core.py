@@ -16,7 +16,7 @@ def _is_tensor(x) -> bool:
 
 # %% auto #0
 __all__ = ['seed_everything', 'pick_device', 'module_device', 'check_array', 'check_tensor', 'to_numpy', 'atomic_write',
-           'get_logger', 'pretrained_path', 'cache_dir', 'source_hash']
+           'get_logger', 'pretrained_path', 'cache_dir', 'source_hash', 'current_rss_mb']
 
 # %% ../nbs/00_core.ipynb #3f355e69
 def seed_everything(seed: int) -> torch.Generator:
@@ -143,3 +143,10 @@ def source_hash(module: str) -> str:
     if path is None: return module
     if path not in _SOURCE_HASHES: _SOURCE_HASHES[path] = hashlib.blake2b(Path(path).read_bytes(), digest_size=8).hexdigest()
     return _SOURCE_HASHES[path]
+
+# %% ../nbs/00_core.ipynb #5c5c4d90
+def current_rss_mb() -> float:
+    "Resident set size of this process now, in MiB (from /proc; 0 where it cannot be read)."
+    try:
+        with open("/proc/self/statm") as f: return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+    except (OSError, IndexError, ValueError): return 0.0

@@ -10,7 +10,7 @@ from contextlib import contextmanager
 import numpy as np
 import torch
 from fastcore.basics import patch
-from .core import module_device
+from .core import current_rss_mb, module_device
 from .generator import MotionGenerator, unpack_text
 from .motion import Motion
 from .quaternion import qrot, qinv
@@ -255,10 +255,11 @@ def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 4
     `tiny_random_pipeline` (every part random and tiny: the mechanics only). `threads`: torch's threads while it runs
     (None: leave them). Headline figures first, then `STREAM_LISTS`; the whole result goes to the JSON file `out`."""
     from dms.audio import synth_beat_track
-    from dms.bench import current_rss_mb
     from dms.generator import generator_config
     from dms.pipeline import tiny_random_pipeline
     if threads is not None and int(threads) < 1: raise ValueError(f"threads must be >= 1 or None, got {threads!r}")
+    if generator == "random" and pretrained is not None:
+        raise ValueError(f"generator 'random' builds its own pipeline; pretrained={pretrained!r} is for 'bundled' or a preset")
     if generator == "random": pipe = tiny_random_pipeline(window=30)
     else:
         pipe = DMS.from_pretrained(pretrained)
@@ -276,7 +277,8 @@ def bench_stream(generator: str = "tiny", seconds: float = 180.0, steps: int = 4
                                  lookahead=lookahead, seed=seed, timings=rows, guidance_until=guidance_until,
                                  critic_until=critic_until, audio_share=audio_share):
             n += 1; rss.append((rows[-1]["audio_s"], current_rss_mb()))   # the chunk's row is in before its pieces
-    finally: torch.set_num_threads(before)
+    finally:
+        if threads is not None: torch.set_num_threads(before)
     wall_s, summary = time.perf_counter() - t0, latency_summary(rows)
     later = [r for s, r in rss if s >= min(60.0, seconds / 3)]            # after the first minute (or third)
     lat = summary["wall_ms"]
