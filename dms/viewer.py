@@ -505,7 +505,7 @@ class GlyphFigure:
     about its axis); vtk.js pages (`dms.webscene`) cannot show instanced shapes and keep `TubeFigure`."""
     def __init__(self, plotter, track: Track, style: ViewStyle, scale: float, fade: float = 0.0):
         from vtkmodules.vtkCommonTransforms import vtkTransform
-        from vtkmodules.vtkFiltersGeneral import vtkTransformPolyDataFilter
+        from vtkmodules.vtkFiltersGeneral import vtkTransformFilter
         from vtkmodules.vtkFiltersSources import vtkCylinderSource
         from vtkmodules.vtkRenderingCore import vtkGlyph3DMapper
         self.bones, self.joints = [], []                 # (bones (m, 2), _Instances) and (joint ids, _Instances) per part
@@ -523,7 +523,7 @@ class GlyphFigure:
                 cyl = vtkCylinderSource(); cyl.SetResolution(style.tube_sides); cyl.SetHeight(1.0); cyl.CappingOn()
                 cyl.SetRadius(style.bone_radius[part] * scale)
                 along_x = vtkTransform(); along_x.Translate(0.5, 0.0, 0.0); along_x.RotateZ(-90.0)   # y in [-.5, .5] -> x in [0, 1]
-                unit = vtkTransformPolyDataFilter(); unit.SetInputConnection(cyl.GetOutputPort()); unit.SetTransform(along_x)
+                unit = vtkTransformFilter(); unit.SetInputConnection(cyl.GetOutputPort()); unit.SetTransform(along_x)
                 inst = _Instances(len(pb), "bone", "stretch")                     # stretch: (length, 1, 1)
                 add(inst, unit, style.part_colors[part], bones=True); self.bones.append((pb, inst))
             if len(jids):
