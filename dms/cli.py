@@ -90,6 +90,7 @@ def _render_child(conn, paths: list, parent_end):
     "The render process: load VTK, wait for `(positions, fps)`, write each of `paths` (.mp4/.gif/.html), answer True or the error."
     parent_end.close()                              # the fork copied it; closed, the parent's close() reaches us as EOF
     try:
+        from dms.core import forked, forked_result
         from dms.viewer import preload, render_video
         from dms.webscene import export_html
         preload()
@@ -98,32 +99,13 @@ def _render_child(conn, paths: list, parent_end):
     try:
         # the pages in processes of their own, forked before this one opens a window: each fills the cores' idle moments
         # while the video renders (the main process only waits now, so the frames are shared with a second renderer)
-        pages, errors = [_forked(export_html, msg[0], p, fps=msg[1]) for p in paths if p.endswith(".html")], []
+        pages = [forked(export_html, msg[0], p, fps=msg[1]) for p in paths if p.endswith(".html")]
         try:
             for p in paths:
                 if not p.endswith(".html"): render_video(msg[0], p, fps=msg[1], workers=min(2, os.cpu_count() or 1))
-        finally: errors = [e for e in map(_forked_result, pages) if e]    # every page waited for, even after a failed video
+        finally: errors = [e for e in map(forked_result, pages) if e]    # every page waited for, even after a failed video
         conn.send(errors[0] if errors else True)
     except BaseException as e: conn.send(f"{type(e).__name__}: {e}")
-
-def _forked(fn, *args, **kw) -> tuple:
-    "Run `fn(*args, **kw)` in a forked child; `(pid, fd)` for `_forked_result`, which reads its error ('' when it returned)."
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:                                                   # the child: report through the pipe, exit at once
-        os.close(r)
-        try: fn(*args, **kw); msg = b""
-        except BaseException as e: msg = f"{type(e).__name__}: {e}"[:4000].encode()   # well inside a pipe's buffer
-        os.write(w, msg); os._exit(0)
-    os.close(w)
-    return pid, r
-
-def _forked_result(job: tuple) -> str:
-    "Wait for a `_forked` child: its error message, '' if `fn` returned, or how it ended if it died without a word."
-    pid, r = job
-    with os.fdopen(r, "rb") as f: msg = f.read().decode(errors="replace")
-    status = os.waitpid(pid, 0)[1]
-    return msg if msg or status == 0 else f"a forked writer ended with wait status {status}"
 
 class VideoProcess:
     """Videos and 3D pages (`render_video`, `export_html`) written by a process forked before torch is imported, so it

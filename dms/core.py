@@ -16,7 +16,7 @@ def _is_tensor(x) -> bool:
 
 # %% auto #0
 __all__ = ['seed_everything', 'pick_device', 'module_device', 'check_array', 'check_tensor', 'to_numpy', 'atomic_write',
-           'get_logger', 'pretrained_path', 'cache_dir', 'source_hash', 'current_rss_mb']
+           'get_logger', 'pretrained_path', 'cache_dir', 'source_hash', 'current_rss_mb', 'forked', 'forked_result']
 
 # %% ../nbs/00_core.ipynb #3f355e69
 def seed_everything(seed: int) -> torch.Generator:
@@ -150,3 +150,28 @@ def current_rss_mb() -> float:
     try:
         with open("/proc/self/statm") as f: return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
     except (OSError, IndexError, ValueError): return 0.0
+
+# %% ../nbs/00_core.ipynb #1c1b923f
+def forked(fn, *args, **kw) -> tuple:
+    """Run `fn(*args, **kw)` in a forked child (plain `os.fork`, so also inside a daemonic process); the `(pid, fd)` job
+    that `forked_result` waits for. The child reports through a pipe and exits at once, without Python's teardown."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(r)
+        try: fn(*args, **kw); msg = b""
+        except BaseException as e: msg = f"{type(e).__name__}: {e}"[:4000].encode()   # well inside a pipe's buffer
+        os.write(w, msg); os._exit(0)
+    os.close(w)
+    return pid, r
+
+def forked_result(job: tuple, kill: bool = False) -> str:
+    """Wait for a `forked` child: '' if `fn` returned, its error message, or how it ended if it died without a word.
+    `kill`: end it first (its work is no longer wanted)."""
+    pid, r = job
+    if kill:
+        try: os.kill(pid, 9)
+        except OSError: pass
+    with os.fdopen(r, "rb") as f: msg = f.read().decode(errors="replace")
+    status = os.waitpid(pid, 0)[1]
+    return msg if msg or status == 0 or kill else f"a forked writer ended with wait status {status}"

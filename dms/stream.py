@@ -5,7 +5,7 @@ the next second of motion, conditioned on what came before, with a fixed look-ah
 
 # %% ../nbs/10c_stream.ipynb #bcf62b71
 from __future__ import annotations
-import json, math, os, time
+import json, math, time
 from contextlib import contextmanager
 import numpy as np
 import torch
@@ -21,7 +21,7 @@ from .pipeline import DMS, timeline_spans
 
 # %% auto #0
 __all__ = ['STAGES', 'STREAM_LISTS', 'stream_spans', 'TokenStream', 'RootStitch', 'FeatureStream', 'StageClock', 'feed',
-           'latency_summary', 'bench_stream']
+           'motion_rows', 'latency_summary', 'bench_stream']
 
 # %% ../nbs/10c_stream.ipynb #67201732
 def _window_end(k: int, per: float) -> int:
@@ -232,9 +232,13 @@ def feed(wave, sample_rate: int, chunk_s: float = 1.0, realtime: bool = False):
 
 STAGES = ("wall_ms", "cpu_ms", "audio_ms", "sampling_ms", "tokenizer_ms", "global_ms", "root_ms")
 
+def motion_rows(rows: list) -> list:
+    "The `timings` rows of the chunks that made motion; the end of the audio, which flushes the rest, is apart."
+    return [r for r in rows if r["pieces"] and not r.get("final")]
+
 def latency_summary(rows: list) -> dict:
-    "p50 / p95 / max (ms) of each `STAGES` entry over the chunks that made motion (the end of the audio excluded)."
-    made = [r for r in rows if r["pieces"] and not r.get("final")]
+    "p50 / p95 / max (ms) of each `STAGES` entry over the chunks that made motion (`motion_rows`)."
+    made = motion_rows(rows)
     if not made: raise ValueError(f"no chunk made motion among {len(rows)} rows; feed more audio than the look-ahead")
     out = {}
     for k in STAGES:

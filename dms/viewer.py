@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 import numpy as np
-from .core import check_array, to_numpy, atomic_write
+from .core import check_array, to_numpy, atomic_write, forked, forked_result
 
 # %% auto #0
 __all__ = ['PART_NAMES', 'FIGURES', 'Track', 'resolve_rig', 'as_tracks', 'shared_clock', 'ViewStyle', 'lane_offsets',
@@ -37,6 +37,10 @@ class Track:
     def num_joints(self) -> int: return self.positions.shape[1]
     @property
     def bones(self) -> np.ndarray: return np.array([(p, j) for j, p in enumerate(self.parents) if p >= 0], dtype=np.int64).reshape(-1, 2)
+    def part_rig(self, part: int) -> tuple[np.ndarray, np.ndarray]:
+        "The joint ids `(m,)` of `part` (0 body, 1 left hand, 2 right hand) and its bones `(m', 2)`: a bone belongs to its child's part."
+        bones = self.bones
+        return np.flatnonzero(self.parts == part), bones[self.parts[bones[:, 1]] == part]
 
 # %% ../nbs/09_viewer.ipynb #6fb2f1d7
 def resolve_rig(skeleton, num_joints: int) -> tuple[tuple, np.ndarray]:
@@ -177,10 +181,8 @@ class TubeFigure:
         from vtkmodules.vtkFiltersCore import vtkTubeFilter, vtkGlyph3D   # not `import vtk`: it loads all 150 VTK libraries
         pv = offscreen_pyvista()
         self.polys = []                        # (part joint ids, joint PolyData, bone PolyData)
-        bones = track.bones
         for part in range(3):
-            jids = np.flatnonzero(track.parts == part)
-            pb = bones[track.parts[bones[:, 1]] == part]             # a bone belongs to its child's part
+            jids, pb = track.part_rig(part)
             if len(jids) == 0 and len(pb) == 0: continue
             pts = np.zeros((track.num_joints, 3), np.float32)
             bone_pd = pv.PolyData(pts.copy(), lines=np.c_[np.full(len(pb), 2), pb].ravel()) if len(pb) else None
@@ -517,8 +519,7 @@ class GlyphFigure:
             actor = _mesh_actor(m, blend_color(color, fade)); actor.GetProperty().SetInterpolationToPhong()
             plotter.renderer.AddActor(actor)
         for part in range(3):
-            jids = np.flatnonzero(track.parts == part)
-            pb = track.bones[track.parts[track.bones[:, 1]] == part]              # a bone belongs to its child's part
+            jids, pb = track.part_rig(part)
             if len(pb):
                 cyl = vtkCylinderSource(); cyl.SetResolution(style.tube_sides); cyl.SetHeight(1.0); cyl.CappingOn()
                 cyl.SetRadius(style.bone_radius[part] * scale)
@@ -556,16 +557,11 @@ def _x264_params(crf: int, preset: str, threads: int, quality: float | None) -> 
     return ["-crf", str(int(crf)), "-preset", preset, "-threads", str(int(threads))]
 
 def _render_part(motions, scene_kw: dict, lo: int, hi: int, path: str):
-    "In a forked child of `video_frames`: frames `[lo, hi)` of the scene into the `.npy` at `path`, or the error into `path.err`."
-    try:
-        with Scene(motions, **scene_kw) as sc:
-            out = np.lib.format.open_memmap(path, mode="w+", dtype=np.uint8, shape=(hi - lo, sc.size[1], sc.size[0], 3))
-            for f in range(lo, hi): sc.set_frame(f); out[f - lo] = sc.image()
-            out.flush(); del out
-        return 0
-    except BaseException as e:
-        Path(path + ".err").write_text(f"{type(e).__name__}: {e}")
-        return 1
+    "In a forked child of `video_frames`: frames `[lo, hi)` of the scene into the `.npy` at `path`."
+    with Scene(motions, **scene_kw) as sc:
+        out = np.lib.format.open_memmap(path, mode="w+", dtype=np.uint8, shape=(hi - lo, sc.size[1], sc.size[0], 3))
+        for f in range(lo, hi): sc.set_frame(f); out[f - lo] = sc.image()
+        out.flush(); del out
 
 def video_frames(motions, workers: int = 1, **scene_kw):
     """Yield every frame of `Scene(motions, **scene_kw)` in order. With `workers` > 1 (Linux), the frames are cut into
@@ -583,24 +579,18 @@ def video_frames(motions, workers: int = 1, **scene_kw):
     bounds = np.linspace(0, n, workers + 1).round().astype(int)
     tmp, jobs = tempfile.mkdtemp(prefix="dms-frames-"), []
     try:
-        for w in range(1, workers):   # os.fork, not multiprocessing: this may itself run in a daemonic process
+        for w in range(1, workers):   # `forked`: os.fork, not multiprocessing, since this may run in a daemonic process
             part = os.path.join(tmp, f"part{w}.npy")
-            pid = os.fork()
-            if pid == 0: os._exit(_render_part(motions, scene_kw, int(bounds[w]), int(bounds[w + 1]), part))
-            jobs.append([pid, part])
+            jobs.append([forked(_render_part, motions, scene_kw, int(bounds[w]), int(bounds[w + 1]), part), part])
         with Scene(motions, **scene_kw) as sc:                   # this process renders the first run
             for f in range(int(bounds[1])): sc.set_frame(f); yield sc.image()
         for job in jobs:
-            status = os.waitpid(job[0], 0)[1]; job[0] = None
-            if status != 0:
-                err = Path(job[1] + ".err")
-                raise RuntimeError(f"a render worker failed: {err.read_text() if err.exists() else f'wait status {status}'}")
+            err = forked_result(job[0]); job[0] = None
+            if err: raise RuntimeError(f"a render worker failed: {err}")
             yield from np.load(job[1], mmap_mode="r")
     finally:
-        for pid, _ in jobs:
-            if pid is not None:   # stopped early (an error here, or the caller stopped iterating): end the child
-                try: os.kill(pid, 9); os.waitpid(pid, 0)
-                except OSError: pass
+        for job, _ in jobs:   # stopped early (an error here, or the caller stopped iterating): end the children left
+            if job is not None: forked_result(job, kill=True)
         shutil.rmtree(tmp, ignore_errors=True)
 
 def render_video(motions, path, fps: float | None = None, size=(480, 480), skeleton=None, quality: float | None = None,

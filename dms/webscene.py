@@ -41,10 +41,8 @@ class MeshFigure:
         self.parts, self.sides = [], max(3, style.tube_sides - 2)
         sphere = pv.Sphere(radius=1.0, theta_resolution=8, phi_resolution=6)
         self.sphere_pts, sphere_faces = np.asarray(sphere.points, np.float64), np.asarray(sphere.faces)   # (v, 3)
-        bones = track.bones
         for part in range(3):
-            jids = np.flatnonzero(track.parts == part)
-            pb = bones[track.parts[bones[:, 1]] == part]
+            jids, pb = track.part_rig(part)
             if len(jids) == 0 and len(pb) == 0: continue
             rb, rj = style.bone_radius[part] * scale, style.joint_radius[part] * scale
             nv = len(pb) * 2 * self.sides

@@ -133,12 +133,12 @@ w = VideoProcess({str(tmp_path / 'b.mp4')!r}); w.close(); print(w.proc.exitcode)
     assert second == "0" and not (tmp_path / "a.mp4").exists() and not (tmp_path / "b.mp4").exists()
 
 def test_forked_writers_report_success_errors_and_deaths():
-    "The render process writes each page in a forked child (`_forked`): '' when it returned, its error, or how it died."
+    "The render process writes each page in a forked child (`dms.core.forked`): '' when it returned, its error, or how it died."
     import os
-    from dms.cli import _forked, _forked_result
+    from dms.core import forked, forked_result
     def boom(x): raise ValueError(f"bad {x}")
-    jobs = [_forked(lambda: None), _forked(boom, 3), _forked(os._exit, 3)]
-    assert [_forked_result(j) for j in jobs] == ["", "ValueError: bad 3", "a forked writer ended with wait status 768"]
+    jobs = [forked(lambda: None), forked(boom, 3), forked(os._exit, 3)]
+    assert [forked_result(j) for j in jobs] == ["", "ValueError: bad 3", "a forked writer ended with wait status 768"]
 
 def test_video_process_reports_a_failed_page(tmp_path):
     "A page that cannot be written (its folder is gone) comes back as the render process's error while the video is still made."

@@ -450,3 +450,16 @@ def test_video_rendered_by_two_processes_is_the_same_file(tmp_path):
     assert len(a) == len(b) == 64 and all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not list(Path(os.environ.get("TMPDIR", "/tmp")).glob("dms-frames-*/part1.npy"))   # the worker's frames are removed
     with pytest.raises(ValueError, match="workers must be an int >= 1, got 0"): list(viewer.video_frames(m, 0))
+
+
+def test_a_failed_render_worker_comes_back_as_its_error(monkeypatch):
+    "A worker's exception reaches `video_frames`' caller (through `dms.core.forked`), and a stopped iteration ends the worker."
+    m = walker("smplx52", 64)
+    def broken(*a): raise OSError("disk full")
+    monkeypatch.setattr(viewer, "_render_part", broken)                        # the forked child runs this one
+    with pytest.raises(RuntimeError, match="a render worker failed: OSError: disk full"): list(viewer.video_frames(m, 2, size=(32, 32)))
+    import time
+    monkeypatch.setattr(viewer, "_render_part", lambda *a: time.sleep(60))
+    frames = viewer.video_frames(m, 2, size=(32, 32))
+    t = time.perf_counter(); next(frames); frames.close()                      # stop early: the sleeping worker is killed
+    assert time.perf_counter() - t < 30

@@ -3,10 +3,10 @@
 settings, the summary, each chunk's stage times (chunks that made motion) and the memory every 10 s of audio."""
 import json, sys
 from pathlib import Path
-from dms.stream import STAGES
+from dms.stream import STAGES, motion_rows
 
 def plot_run(res: dict) -> dict:
-    made = [r for r in res["rows"] if r["pieces"] and not r.get("final")]
+    made = motion_rows(res["rows"])
     run = {k: res[k] for k in ("seconds", "steps", "chunk_s", "lookahead", "threads", "realtime", "summary")}
     run["generator"] = res["model"]
     run["audio_s"] = [r["audio_s"] for r in made]
