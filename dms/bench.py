@@ -197,12 +197,17 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     # so each efficiency ratio compares two measurements taken under the same load; the median ratio is reported.
     rows = (2 if guidance else 1) * batch * n * cfg.num_streams
     a, bm, burst = _reference_product(cfg, rows, prods, torch.bfloat16 if bf16 else torch.float32, clock, dev)   # by the sampler's own kernels
-    times, rates = [], []
+    # ... and by the other kernels where this CPU has both (float32): a reference that does not depend on which one the sampler took
+    other = None if dev.type != "cpu" or bf16 or not torch.backends.mkldnn.is_available() else {"aten": "onednn", "onednn": "aten"}[prods]
+    if other: a2, bm2, burst2 = _reference_product(cfg, rows, other, torch.float32, clock, dev)
+    times, rates, others = [], [], []
     for _ in range(repeats):
         times.append(_median_ms(run, 1, clock, dev))
         rates.append(_matmul_rate(a, bm, burst, clock, dev, prods))
+        if other: others.append(_matmul_rate(a2, bm2, burst2, clock, dev, other))
     mlm_ms = statistics.median(times)
     effs = sorted(fl["flops"] / (t * 1e-3) / 1e9 / r for t, r in zip(times, rates))
+    best = sorted(fl["flops"] / (t * 1e-3) / 1e9 / max(r, o) for t, r, o in zip(times, rates, others))   # against the faster of the two
     res = dict(config=config, seconds=seconds, steps=steps, batch=batch, mlm_ms=round(mlm_ms, 2),
                per_sample_ms=round(mlm_ms / batch, 3), mlm_evals=st["evals"])
     if ar:
@@ -225,7 +230,10 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
                mlm_ms_range=[round(min(times), 2), round(max(times), 2)], matmul_gflops_range=[round(min(rates), 1), round(max(rates), 1)],
                params=model.num_params(), device=str(dev), device_name=device_name(dev), threads=torch.get_num_threads(),
                bf16=bf16, window=window or None, clock=clock, load_avg=round(os.getloadavg()[0], 2), compile=compile,
-               first_ms=round(first_ms, 1), guidance_until=guidance_until, critic_until=critic_until, kernels=used)
+               first_ms=round(first_ms, 1), guidance_until=guidance_until, critic_until=critic_until, kernels=used,
+               reference_kernels=prods, other_kernels=other, matmul_gflops_other=round(statistics.median(others), 2) if other else None,
+               efficiency_best=round(statistics.median(best), 2) if other else None,
+               efficiency_best_range=[round(best[0], 2), round(best[-1], 2)] if other else None)
     return res
 
 # %% ../nbs/07a_bench.ipynb #2eef9183
@@ -299,7 +307,8 @@ def _add_sampling(sub):
                        "(CFG + token critic) against an autoregressive KV-cached transformer of the same size. "
                        "Prints one JSON line last: config, seconds, steps, batch, mlm_ms, per_sample_ms, mlm_evals, "
                        "ar_ms, ar_evals, mlm_gflops, matmul_gflops, efficiency (the median over the timed runs of the "
-                       "sampler's GFLOP/s over a reference matmul timed right after each run), device.")
+                       "sampler's GFLOP/s over a reference matmul timed right after each run, by the sampler's own "
+                       "kernels), efficiency_best (the same over the faster of torch's and oneDNN's reference), device.")
     _generator_options(p, config="tiny", steps=24)
     p.add_argument("--repeats", type=int, default=3, help="timed runs (the median is reported)")
     p.add_argument("--guidance", type=float, default=6.0, help="classifier-free guidance scale (0: off)")

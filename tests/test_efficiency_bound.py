@@ -17,3 +17,20 @@ def test_efficiency_bound_reports_the_products_share_and_a_bound_above_the_effic
     assert 0 < row["product_time"] < 1 and row["product_ms"] < row["wall_ms"]
     assert 0 < row["efficiency"] < row["bound"]            # the products alone take less time than the whole sample
     assert abs(row["bound"] * row["product_time"] - row["efficiency"]) < 0.02 * row["bound"]   # the same FLOPs over both times
+
+
+def test_sampling_benchmark_reports_the_efficiency_against_either_kernels_reference(monkeypatch):
+    "`efficiency` divides by a reference by the sampler's own kernels; `efficiency_best` by the faster of torch's and oneDNN's, run by run."
+    from dms import bench
+    if not torch.backends.mkldnn.is_available(): pytest.skip("this torch has no oneDNN: one kernel, one reference")
+    kernels = []
+    orig = bench._matmul_rate
+    monkeypatch.setattr(bench, "_matmul_rate", lambda *a: kernels.append(a[-1]) or orig(*a))
+    r = bench.bench_sampling("tiny", seconds=1, steps=2, repeats=3, ar=False, kernels="aten")
+    assert kernels == ["aten", "onednn"] * 3                                  # a burst of each after every timed run
+    assert (r["reference_kernels"], r["other_kernels"]) == ("aten", "onednn")
+    assert r["efficiency_best"] <= r["efficiency"] and r["efficiency_best_range"][1] <= r["efficiency_range"][1]
+    assert r["matmul_gflops_other"] > 0
+    packed = bench.bench_sampling("tiny", seconds=1, steps=2, repeats=1, ar=False, kernels="onednn")
+    assert (packed["reference_kernels"], packed["other_kernels"]) == ("onednn", "aten")
+    assert bench.bench_sampling("tiny", seconds=1, steps=2, repeats=1, ar=False, bf16=True)["efficiency_best"] is None   # one dtype's reference only
