@@ -5,7 +5,7 @@ cross-attention and on audio by addition and FiLM, with a token-critic head shar
 
 # %% ../nbs/06_generator.ipynb #f1668106
 from __future__ import annotations
-import copy, functools, math, json
+import copy, functools, math, json, weakref
 from dataclasses import dataclass, asdict, replace, fields, field
 from pathlib import Path
 import torch
@@ -539,6 +539,21 @@ def _block_infer(blk, x, kv, key_mask, film):
     ff1, ff2 = blk.ff[0], blk.ff[3]
     return x.add_(apply_linear(ff2, apply_linear(ff1, _ln(blk.n4, x), gelu=True)))
 
+_TRUNKS = weakref.WeakKeyDictionary()   # fused model -> its blocks' arguments for dms::trunk_ (or None), made on first use
+
+def _fused_trunk(model):
+    """Every block's `dms::block_` arguments of a fused copy, flat, for `dms::trunk_`: (w, nw, packed, np, heads, eps), or
+    None where a block would not run in the op (`_block_infer`'s test). Kept per model object (not in its `__dict__`,
+    which a copy would inherit), so a copy finds its own."""
+    if model not in _TRUNKS:
+        w, nw, packed, np_, heads, eps = [], [], [], [], [], []
+        for blk in model.blocks:
+            bw, bp = blk.__dict__.get("fused_weights"), blk.__dict__.get("fused_packed", [])
+            if bw is None or bool(bp) != ("packed" in blk.ff[0].__dict__): _TRUNKS[model] = None; break
+            w += bw; nw.append(len(bw)); packed += bp; np_.append(len(bp)); heads.append(blk.temporal.heads); eps.append(blk.n2.eps)
+        else: _TRUNKS[model] = (w, nw, packed, np_, heads, eps)
+    return _TRUNKS[model]
+
 def head_logits(model, h):
     "The logits `(b, n, k, c)` of the final features `h (b, k, n, d)`: one packed product per stream where `pack_linears` packed the head."
     packed = model.__dict__.get("head_packed")
@@ -603,9 +618,19 @@ def infer(self: MotionGenerator, tokens, ctx: Context, head: str = "both", trunk
     if head not in INFER_HEADS: raise ValueError(f"head must be one of {INFER_HEADS}, got {head!r}")
     if self.training: raise ValueError("infer is for eval mode (no dropout): call model.eval(), or use run")
     cfg, (b, n, K) = self.cfg, tokens.shape
-    valid = (tokens != cfg.pad_id).any(-1)                                                   # (b, n)
-    key_mask = None if bool(valid.all()) else valid.repeat_interleave(K, 0)[:, None, None, :]   # (b k, 1, 1, n)
+    key_mask = None                                                                          # no padding: no mask
+    if bool((tokens == cfg.pad_id).any()):                                                   # (one test where none is padded)
+        valid = (tokens != cfg.pad_id).any(-1)                                               # (b, n)
+        if not bool(valid.all()): key_mask = valid.repeat_interleave(K, 0)[:, None, None, :]   # (b k, 1, 1, n)
     pe = _pe(n, cfg.dim, self.tok_emb.weight.device, self.tok_emb.weight.dtype)
+    fused = _fused_trunk(self) if trunk is None and head in ("features", "critic") else None
+    if fused is not None:   # the whole pass in one call of dms::trunk_: infer_trunk's calls in C++, the same numbers
+        if "trunk" not in ctx.cache:
+            ctx.cache["trunk"] = ([t for kvi in ctx.kv for t in kvi], [t for f in self.film_terms(ctx) for t in (f or (None, None))])
+        kv, film = ctx.cache["trunk"]
+        critic = (self.critic_w, self.critic_b) if head == "critic" else (None, None)
+        return torch.ops.dms.trunk_(tokens, self.tok_emb.weight, self.offsets, pe, self.stream_emb, ctx.audio, *fused[:4], kv, film,
+                                    key_mask, *fused[4:], self.norm.weight, self.norm.bias, self.norm.eps, *critic)
     return (trunk or infer_trunk)(self, tokens, ctx.kv, ctx.audio, self.film_terms(ctx), pe, key_mask, head,
                                    not bool(self.code_valid.all()))
 

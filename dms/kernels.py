@@ -526,10 +526,46 @@ at::Tensor block_(at::Tensor x, std::vector<at::Tensor> w, std::vector<at::Tenso
   return x;
 }
 
+// A whole pass of the fused copy from its tokens, by the calls dms.generator.infer_trunk makes, in the same order (so the
+// same numbers): the embedding of the tokens (b, n, k) offset per stream, plus pe, the stream embedding and the audio;
+// every block by block_ (block i takes nw[i] of w, np[i] of packed, kv[3i:3i+3] and film[2i:2i+2]); the final layer norm;
+// then the critic head where critic_w is given (scores (b, n, k)), else the features (b, k, n, d).
+at::Tensor trunk_(const at::Tensor& tokens, const at::Tensor& emb, const at::Tensor& offsets, const at::Tensor& pe, const at::Tensor& stream_emb,
+                  const at::Tensor& audio, std::vector<at::Tensor> w, std::vector<int64_t> nw, std::vector<at::Tensor> packed, std::vector<int64_t> np,
+                  std::vector<c10::optional<at::Tensor>> kv, std::vector<c10::optional<at::Tensor>> film, const Opt& key_mask,
+                  std::vector<int64_t> heads, std::vector<double> eps, const at::Tensor& norm_w, const at::Tensor& norm_b, double norm_eps,
+                  const Opt& critic_w, const Opt& critic_b) {
+  const size_t L = nw.size();
+  TORCH_CHECK(np.size() == L && kv.size() == 3 * L && film.size() == 2 * L && heads.size() == L && eps.size() == L,
+              "dms::trunk_: per block, nw, np, heads and eps hold one entry, kv three and film two; got ", L, " blocks and ", np.size(),
+              ", ", kv.size(), ", ", film.size(), ", ", heads.size(), ", ", eps.size());
+  int64_t tw = 0, tp = 0;
+  for (size_t i = 0; i < L; ++i) { tw += nw[i]; tp += np[i]; }
+  TORCH_CHECK(tw == (int64_t)w.size() && tp == (int64_t)packed.size(), "dms::trunk_: nw and np must add up to w (", w.size(), ") and packed (",
+              packed.size(), "), got ", tw, " and ", tp);
+  TORCH_CHECK(critic_w.has_value() == critic_b.has_value(), "dms::trunk_: critic_w and critic_b come together");
+  auto x = at::embedding(emb, tokens.transpose(1, 2) + offsets.unsqueeze(0).unsqueeze(2));   // (b, k, n, d)
+  x.add_(pe).add_(stream_emb.unsqueeze(0).unsqueeze(2)).add_(audio.to(x.scalar_type()));
+  int64_t iw = 0, ip = 0;
+  for (size_t i = 0; i < L; ++i) {
+    std::vector<at::Tensor> wi(w.begin() + iw, w.begin() + iw + nw[i]), pi(packed.begin() + ip, packed.begin() + ip + np[i]);
+    iw += nw[i]; ip += np[i];
+    TORCH_CHECK(kv[3 * i].has_value() && kv[3 * i + 1].has_value(), "dms::trunk_: block ", i, " has no text keys or values");
+    block_(x, wi, pi, *kv[3 * i], *kv[3 * i + 1], kv[3 * i + 2], key_mask, film[2 * i], film[2 * i + 1], heads[i], eps[i]);
+  }
+  auto h = at::layer_norm(x, {x.size(3)}, norm_w, norm_b, norm_eps);
+  if (!critic_w.has_value()) return h;
+  return at::einsum("bknd,kd->bnk", {h, *critic_w}) + *critic_b;
+}
+
 TORCH_LIBRARY_FRAGMENT(dms, lib) {
   lib.def("block_(Tensor(a!) x, Tensor[] w, Tensor[] packed, Tensor ck, Tensor cv, Tensor? cm, Tensor? key_mask, Tensor? film_scale, "
           "Tensor? film_shift, int heads, float eps) -> Tensor(a!)");
   lib.impl("block_", block_);
+  lib.def("trunk_(Tensor tokens, Tensor emb, Tensor offsets, Tensor pe, Tensor stream_emb, Tensor audio, Tensor[] w, int[] nw, "
+          "Tensor[] packed, int[] np, Tensor?[] kv, Tensor?[] film, Tensor? key_mask, int[] heads, float[] eps, Tensor norm_w, "
+          "Tensor norm_b, float norm_eps, Tensor? critic_w, Tensor? critic_b) -> Tensor");
+  lib.impl("trunk_", trunk_);
 }
 """
 

@@ -93,14 +93,17 @@ def test_fused_kernels_run_every_attention_and_keep_the_tokens(cfg, cond, monkey
     "'auto' takes 'fused' once the kernels are built: every attention of every pass runs dms's kernel, the tokens as torch's."
     torch.manual_seed(0); model = MotionGenerator(cfg).eval()
     assert S.resolve_kernels(S.SampleConfig(), model) == "fused"
-    calls, blocks, orig, orig_block = [], [], torch.ops.dms.attention, torch.ops.dms.block_
+    calls, blocks, trunks = [], [], []
+    orig, orig_block, orig_trunk = torch.ops.dms.attention, torch.ops.dms.block_, torch.ops.dms.trunk_
     monkeypatch.setattr(torch.ops.dms, "attention", lambda *a: calls.append(a[0].shape) or orig(*a))
     monkeypatch.setattr(torch.ops.dms, "block_", lambda *a: blocks.append(a[0].shape) or orig_block(*a))
+    monkeypatch.setattr(torch.ops.dms, "trunk_", lambda *a: trunks.append(len(a[7])) or orig_trunk(*a))
     kw = dict(steps=4, guidance_until=0.5, critic_until=0.5, **cond)
     ref = [sample(model, 10, seed=s, kernels="aten", **kw) for s in range(3)]
-    assert not calls and not blocks                                                   # torch's path calls neither
+    assert not calls and not blocks and not trunks                                    # torch's path calls none of them
     out = [sample(model, 10, seed=s, **kw) for s in range(3)]
-    assert len(blocks) == 3 * 6 * cfg.depth and not calls                             # samples x passes x blocks, each one op
+    # samples x passes x blocks, each one op: the passes whose logits are read block by block, the others whole in dms::trunk_
+    assert trunks and set(trunks) == {cfg.depth} and len(blocks) + len(trunks) * cfg.depth == 3 * 6 * cfg.depth and not calls
     same = [torch.equal(a, b) for a, b in zip(out, ref)]
     agree = min((a == b).float().mean().item() for a, b in zip(out, ref))
     assert agree >= 0.9, same                                                         # equal in every run so far; sums in another order
@@ -243,6 +246,36 @@ def test_block_op_runs_only_where_it_can(monkeypatch):
     off.blocks[0].n3.eps = 1e-6                                                     # norms that differ: not one op
     marked = fuse_attention(off)
     assert "fused_weights" not in marked.blocks[0].__dict__ and "fused_weights" in marked.blocks[1].__dict__
+
+
+@needs_kernels
+@pytest.mark.parametrize("spatial,packed,b,padded", [(True, False, 1, False), (False, False, 2, True), (True, True, 2, False), (True, True, 1, True)])
+def test_trunk_op_is_the_python_pass_bit_for_bit(spatial, packed, b, padded, monkeypatch):
+    "dms::trunk_ (embedding, every block, final norm, critic head in one call) gives infer's block-by-block numbers exactly; bad counts are refused."
+    if packed and not torch.backends.mkldnn.is_available(): pytest.skip("this torch has no oneDNN")
+    cfg = GeneratorConfig.tiny(codebook_sizes=(16, 16, 16), text_dim=8, audio_dim=4, film_every=2, spatial=spatial)
+    model, fused, x, _, (text, tmask, audio) = _block_inputs(cfg, b, 0, False)
+    if packed: fused = S.pack_linears(fused)
+    assert G._fused_trunk(fused) is not None and G._fused_trunk(model) is None     # marked blocks only
+    g = torch.Generator().manual_seed(1)
+    tokens = torch.randint(0, 16, (b, x.shape[2], 3), generator=g)
+    tokens[torch.rand(tokens.shape, generator=g) < 0.4] = cfg.mask_id
+    if padded: tokens[:, -3:] = cfg.pad_id                                           # padding: the key mask
+    calls, orig = [], torch.ops.dms.trunk_
+    monkeypatch.setattr(torch.ops.dms, "trunk_", lambda *a: calls.append(1) or orig(*a))
+    with torch.inference_mode():
+        ctx = fused.condition(x.shape[2], b, text, tmask, audio)
+        ours = [fused.infer(tokens, ctx, head) for head in ("features", "critic")]
+        assert len(calls) == 2
+        monkeypatch.setattr(G, "_fused_trunk", lambda m: None)                       # block by block in Python
+        ref = [fused.infer(tokens, ctx, head) for head in ("features", "critic")]
+        assert len(calls) == 2
+        for a, r in zip(ours, ref): assert torch.equal(a, r), float((a - r).abs().max())
+    args = G._TRUNKS[fused]
+    with pytest.raises(RuntimeError, match="must add up to w"):
+        orig(tokens, fused.tok_emb.weight, fused.offsets, G._pe(x.shape[2], cfg.dim, "cpu", torch.float32), fused.stream_emb, ctx.audio,
+             args[0][:-1], args[1], args[2], args[3], [t for kvi in ctx.kv for t in kvi], [None] * (2 * cfg.depth), None, args[4], args[5],
+             fused.norm.weight, fused.norm.bias, 1e-5, None, None)
 
 
 def _torch_step(net, h, x, scale, temperature, gen, valid):
