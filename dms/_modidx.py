@@ -458,6 +458,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                                'dms.generator._block_fusable': ('generator.html#_block_fusable', 'dms/generator.py'),
                                'dms.generator._block_infer': ('generator.html#_block_infer', 'dms/generator.py'),
                                'dms.generator._block_linears': ('generator.html#_block_linears', 'dms/generator.py'),
+                               'dms.generator._block_op': ('generator.html#_block_op', 'dms/generator.py'),
                                'dms.generator._block_weights': ('generator.html#_block_weights', 'dms/generator.py'),
                                'dms.generator._check_drop': ('generator.html#_check_drop', 'dms/generator.py'),
                                'dms.generator._draw_drops': ('generator.html#_draw_drops', 'dms/generator.py'),

@@ -520,11 +520,16 @@ def _mha(att, x, key_mask=None):
     q, k, v = apply_linear(att.qkv, x).view(B, L, 3, att.heads, d // att.heads).permute(2, 0, 3, 1, 4)
     return apply_linear(att.out, attend(att, q, k, v, key_mask).reshape(B, L, d))
 
+def _block_op(blk):
+    "`blk`'s weights and packed weights for `dms::block_`, or None where it keeps the sub-layer path (not marked by `fuse_attention`, or its products packed while the op was not given them)."
+    w, packed = blk.__dict__.get("fused_weights"), blk.__dict__.get("fused_packed", [])
+    return (w, packed) if w is not None and bool(packed) == ("packed" in blk.ff[0].__dict__) else None
+
 def _block_infer(blk, x, kv, key_mask, film):
     "`Block.forward` in eval mode: FiLM terms given, `key_mask (b k, 1, 1, n)` or None (no padding)."
-    w, packed = blk.__dict__.get("fused_weights"), blk.__dict__.get("fused_packed", [])
-    if w is not None and bool(packed) == ("packed" in blk.ff[0].__dict__):   # marked by fuse_attention (and pack_linears): one op
-        scale, shift = (None, None) if film is None else film
+    op = _block_op(blk)
+    if op is not None:   # marked by fuse_attention (and pack_linears): one op
+        (w, packed), (scale, shift) = op, (None, None) if film is None else film
         return torch.ops.dms.block_(x, w, packed, *kv, key_mask, scale, shift, blk.temporal.heads, blk.n2.eps)
     b, k, n, d = x.shape
     if blk.spatial is not None:
@@ -543,14 +548,14 @@ _TRUNKS = weakref.WeakKeyDictionary()   # fused model -> its blocks' arguments f
 
 def _fused_trunk(model):
     """Every block's `dms::block_` arguments of a fused copy, flat, for `dms::trunk_`: (w, nw, packed, np, heads, eps), or
-    None where a block would not run in the op (`_block_infer`'s test). Kept per model object (not in its `__dict__`,
-    which a copy would inherit), so a copy finds its own."""
+    None where a block would not run in the op (`_block_op`). Kept per model object (not in its `__dict__`, which a copy
+    would inherit), so a copy finds its own."""
     if model not in _TRUNKS:
         w, nw, packed, np_, heads, eps = [], [], [], [], [], []
         for blk in model.blocks:
-            bw, bp = blk.__dict__.get("fused_weights"), blk.__dict__.get("fused_packed", [])
-            if bw is None or bool(bp) != ("packed" in blk.ff[0].__dict__): _TRUNKS[model] = None; break
-            w += bw; nw.append(len(bw)); packed += bp; np_.append(len(bp)); heads.append(blk.temporal.heads); eps.append(blk.n2.eps)
+            op = _block_op(blk)
+            if op is None: _TRUNKS[model] = None; break
+            w += op[0]; nw.append(len(op[0])); packed += op[1]; np_.append(len(op[1])); heads.append(blk.temporal.heads); eps.append(blk.n2.eps)
         else: _TRUNKS[model] = (w, nw, packed, np_, heads, eps)
     return _TRUNKS[model]
 
