@@ -463,6 +463,7 @@ d = { 'settings': {'branch': 'main', 'doc_baseurl': '/', 'doc_host': '', 'git_ur
                                'dms.generator._check_drop': ('generator.html#_check_drop', 'dms/generator.py'),
                                'dms.generator._draw_drops': ('generator.html#_draw_drops', 'dms/generator.py'),
                                'dms.generator._fused_trunk': ('generator.html#_fused_trunk', 'dms/generator.py'),
+                               'dms.generator._heads': ('generator.html#_heads', 'dms/generator.py'),
                                'dms.generator._inference_copy': ('generator.html#_inference_copy', 'dms/generator.py'),
                                'dms.generator._ln': ('generator.html#_ln', 'dms/generator.py'),
                                'dms.generator._mha': ('generator.html#_mha', 'dms/generator.py'),

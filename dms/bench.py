@@ -191,8 +191,11 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
     st, t0 = {}, CLOCKS[clock](); run(st); _sync(dev)                    # warm-up (and compiling), counts evaluations
     first_ms = (CLOCKS[clock]() - t0) * 1e3
     eager = {**kw, 'compile': False, 'kernels': 'aten'}                  # the counter sees torch's own products only
-    with count_flops() as fl:                                            # FLOPs of the eager passes (the same work)
+    with count_flops() as fl:                                            # FLOPs of the eager passes (the same passes)
         (sample_long(model, n, window=window, **eager) if window else sample(model, n, **eager))
+    # ... less the logits head's rows that dms::pick_codes left out (it multiplies the masked rows only): FLOPs made
+    skipped = 2 * cfg.dim * model.head_w.shape[1] * st.get("head_rows_skipped", 0)
+    flops = fl["flops"] - skipped
     # Each timed sample is followed by a burst of the reference matmul (the FF layer's shape over the guided batch),
     # so each efficiency ratio compares two measurements taken under the same load; the median ratio is reported.
     rows = (2 if guidance else 1) * batch * n * cfg.num_streams
@@ -206,8 +209,8 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
         rates.append(_matmul_rate(a, bm, burst, clock, dev, prods))
         if other: others.append(_matmul_rate(a2, bm2, burst2, clock, dev, other))
     mlm_ms = statistics.median(times)
-    effs = sorted(fl["flops"] / (t * 1e-3) / 1e9 / r for t, r in zip(times, rates))
-    best = sorted(fl["flops"] / (t * 1e-3) / 1e9 / max(r, o) for t, r, o in zip(times, rates, others))   # against the faster of the two
+    effs = sorted(flops / (t * 1e-3) / 1e9 / r for t, r in zip(times, rates))
+    best = sorted(flops / (t * 1e-3) / 1e9 / max(r, o) for t, r, o in zip(times, rates, others))   # against the faster of the two
     res = dict(config=config, seconds=seconds, steps=steps, batch=batch, mlm_ms=round(mlm_ms, 2),
                per_sample_ms=round(mlm_ms / batch, 3), mlm_evals=st["evals"])
     if ar:
@@ -225,7 +228,8 @@ def bench_sampling(config: str = "tiny", seconds: float = 10.0, steps: int = 24,
             res.update(ar_bf16_ms=round(_median_ms(lambda: ar_sample(base, n, text, mask), repeats, clock, dev), 2))
     else: res.update(ar_ms=None, ar_evals=n * cfg.num_streams)
     mm = statistics.median(rates)
-    res.update(mlm_gflops=round(fl["flops"] / (mlm_ms * 1e-3) / 1e9, 2), matmul_gflops=round(mm, 2),
+    res.update(mlm_gflop=round(flops / 1e9, 4), head_gflop_skipped=round(skipped / 1e9, 4),
+               mlm_gflops=round(flops / (mlm_ms * 1e-3) / 1e9, 2), matmul_gflops=round(mm, 2),
                efficiency=round(statistics.median(effs), 2), efficiency_range=[round(effs[0], 2), round(effs[-1], 2)],
                mlm_ms_range=[round(min(times), 2), round(max(times), 2)], matmul_gflops_range=[round(min(rates), 1), round(max(rates), 1)],
                params=model.num_params(), device=str(dev), device_name=device_name(dev), threads=torch.get_num_threads(),
@@ -306,7 +310,8 @@ def _add_sampling(sub):
                        description="Time one sample of --seconds of motion with --steps masked decoding steps "
                        "(CFG + token critic) against an autoregressive KV-cached transformer of the same size. "
                        "Prints one JSON line last: config, seconds, steps, batch, mlm_ms, per_sample_ms, mlm_evals, "
-                       "ar_ms, ar_evals, mlm_gflops, matmul_gflops, efficiency (the median over the timed runs of the "
+                       "ar_ms, ar_evals, mlm_gflop (the FLOPs of one timed sample, less head_gflop_skipped: the logits head's "
+                       "rows that dms's step kernel leaves out), mlm_gflops, matmul_gflops, efficiency (the median over the timed runs of the "
                        "sampler's GFLOP/s over a reference matmul timed right after each run, by the sampler's own "
                        "kernels), efficiency_best (the same over the faster of torch's and oneDNN's reference), device.")
     _generator_options(p, config="tiny", steps=24)

@@ -598,7 +598,10 @@ def infer_trunk(model, tokens, kv, audio, films, pe, key_mask, head: str, mask_c
     x = model.tok_emb(tokens.transpose(1, 2) + model.offsets[None, :, None])               # (b, k, n, d)
     x = x.add_(pe).add_(model.stream_emb[None, :, None]).add_(audio.to(x.dtype))
     for blk, kvi, film in zip(model.blocks, kv, films): x = _block_infer(blk, x, kvi, key_mask, film)
-    h = _ln(model.norm, x)                                                                   # (b, k, n, d)
+    return _heads(model, _ln(model.norm, x), head, mask_codes)                              # h: (b, k, n, d)
+
+def _heads(model, h, head: str, mask_codes: bool):
+    "What `infer` returns for `head` from the final features `h (b, k, n, d)`; `mask_codes`: no logit for a code past its codebook."
     if head == "features": return h
     if head == "critic": return torch.einsum("bknd,kd->bnk", h, model.critic_w) + model.critic_b   # (b, n, k)
     logits = head_logits(model, h)                                                           # (b, n, k, c)
@@ -628,14 +631,15 @@ def infer(self: MotionGenerator, tokens, ctx: Context, head: str = "both", trunk
         valid = (tokens != cfg.pad_id).any(-1)                                               # (b, n)
         if not bool(valid.all()): key_mask = valid.repeat_interleave(K, 0)[:, None, None, :]   # (b k, 1, 1, n)
     pe = _pe(n, cfg.dim, self.tok_emb.weight.device, self.tok_emb.weight.dtype)
-    fused = _fused_trunk(self) if trunk is None and head in ("features", "critic") else None
+    fused = _fused_trunk(self) if trunk is None else None
     if fused is not None:   # the whole pass in one call of dms::trunk_: infer_trunk's calls in C++, the same numbers
         if "trunk" not in ctx.cache:
             ctx.cache["trunk"] = ([t for kvi in ctx.kv for t in kvi], [t for f in self.film_terms(ctx) for t in (f or (None, None))])
         kv, film = ctx.cache["trunk"]
-        critic = (self.critic_w, self.critic_b) if head == "critic" else (None, None)
-        return torch.ops.dms.trunk_(tokens, self.tok_emb.weight, self.offsets, pe, self.stream_emb, ctx.audio, *fused[:4], kv, film,
-                                    key_mask, *fused[4:], self.norm.weight, self.norm.bias, self.norm.eps, *critic)
+        critic = (self.critic_w, self.critic_b) if head == "critic" else (None, None)   # the critic's head in the op too
+        out = torch.ops.dms.trunk_(tokens, self.tok_emb.weight, self.offsets, pe, self.stream_emb, ctx.audio, *fused[:4], kv, film,
+                                   key_mask, *fused[4:], self.norm.weight, self.norm.bias, self.norm.eps, *critic)
+        return out if head == "critic" else _heads(self, out, head, not bool(self.code_valid.all()))   # the logits head as infer_trunk's
     return (trunk or infer_trunk)(self, tokens, ctx.kv, ctx.audio, self.film_terms(ctx), pe, key_mask, head,
                                    not bool(self.code_valid.all()))
 

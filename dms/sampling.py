@@ -74,14 +74,19 @@ def _sample_codes(logits, temperature: float, gen):
     if temperature <= 0: return logits.argmax(-1)
     return (logits.float() / temperature).add_(_gumbel(logits.shape, gen).to(logits.device)).argmax(-1)
 
-def _pick_codes(net, h, x, scale, temperature: float, gen):
+def _pick_codes(net, h, x, scale, temperature: float, gen, stats: dict | None = None):
     """`_sample_codes` of the guided (`scale`) or plain logits of the final features `h` where `x` is masked, `x` elsewhere:
-    `torch.where(x == mask_id, _sample_codes(lg, temperature, gen), x)` in one call of `dms::pick_codes`, the same codes."""
+    `torch.where(x == mask_id, _sample_codes(lg, temperature, gen), x)` in one call of `dms::pick_codes`, the same codes.
+    `stats` (where given) adds to 'head_rows_skipped' the feature rows the head did not multiply."""
     noise = rand((*x.shape, net.head_w.shape[1]), gen) if temperature > 0 else None   # the draws _sample_codes makes
     valid = None if bool(net.code_valid.all()) else net.code_valid
     # the head for the masked rows only where that gives all rows' numbers: a product of 16 rows or more (BLAS takes
     # another kernel for a handful, so a pass of fewer keeps all its rows), and gathered rows checked once
     rows = 16 if h.shape[0] * h.shape[2] >= 16 and head_rows_exact(net, 16) else 0
+    if stats is not None and rows:   # per stream: its masked rows (cond and uncond where guided), at least `rows`, or none
+        m = (x == net.cfg.mask_id).sum((0, 1)) * (h.shape[0] // x.shape[0])          # (k,)
+        used = torch.where(m > 0, m.clamp(min=rows), 0)
+        stats["head_rows_skipped"] = stats.get("head_rows_skipped", 0) + int(h.shape[0] * h.shape[2] * h.shape[1] - used.sum())
     return torch.ops.dms.pick_codes(h, net.head_w, net.head_b, net.__dict__.get("head_packed", []), valid, x, net.cfg.mask_id,
                                     scale, float(temperature), noise, rows)
 
@@ -304,7 +309,7 @@ def sample(model: MotionGenerator, num_tokens: int, text=None, text_mask=None, a
             if one_call and (last or s < n_critic):   # 1-2 in one call from the trunk's features: no logits are read after
                 guided = use_cfg and s < n_guided
                 h = net.infer(torch.cat([x, x]) if guided else x, ctx if guided else ctx_c, "features"); evals += 1
-                x_hat = _pick_codes(net, h, x, sc.guidance if guided else None, temp, gen)
+                x_hat = _pick_codes(net, h, x, sc.guidance if guided else None, temp, gen, stats)
             else:
                 # 1. predict every masked token (cond + uncond in one forward)
                 if compose:  # guided steps weigh both directions by 1 + s, later steps by 1 (a product of the two experts)

@@ -251,9 +251,10 @@ def test_block_op_runs_only_where_it_can(monkeypatch):
 @needs_kernels
 @pytest.mark.parametrize("spatial,packed,b,padded", [(True, False, 1, False), (False, False, 2, True), (True, True, 2, False), (True, True, 1, True)])
 def test_trunk_op_is_the_python_pass_bit_for_bit(spatial, packed, b, padded, monkeypatch):
-    "dms::trunk_ (embedding, every block, final norm, critic head in one call) gives infer's block-by-block numbers exactly; bad counts are refused."
+    """dms::trunk_ (embedding, every block, final norm, critic head in one call) gives infer's block-by-block numbers exactly,
+    for every head (the logits' after it, codes past a codebook masked); bad counts are refused."""
     if packed and not torch.backends.mkldnn.is_available(): pytest.skip("this torch has no oneDNN")
-    cfg = GeneratorConfig.tiny(codebook_sizes=(16, 16, 16), text_dim=8, audio_dim=4, film_every=2, spatial=spatial)
+    cfg = GeneratorConfig.tiny(codebook_sizes=(16, 16, 12), text_dim=8, audio_dim=4, film_every=2, spatial=spatial)
     model, fused, x, _, (text, tmask, audio) = _block_inputs(cfg, b, 0, False)
     if packed: fused = S.pack_linears(fused)
     assert G._fused_trunk(fused) is not None and G._fused_trunk(model) is None     # marked blocks only
@@ -265,12 +266,15 @@ def test_trunk_op_is_the_python_pass_bit_for_bit(spatial, packed, b, padded, mon
     monkeypatch.setattr(torch.ops.dms, "trunk_", lambda *a: calls.append(1) or orig(*a))
     with torch.inference_mode():
         ctx = fused.condition(x.shape[2], b, text, tmask, audio)
-        ours = [fused.infer(tokens, ctx, head) for head in ("features", "critic")]
-        assert len(calls) == 2
+        ours = [fused.infer(tokens, ctx, head) for head in G.INFER_HEADS]
+        assert len(calls) == len(G.INFER_HEADS)
         monkeypatch.setattr(G, "_fused_trunk", lambda m: None)                       # block by block in Python
-        ref = [fused.infer(tokens, ctx, head) for head in ("features", "critic")]
-        assert len(calls) == 2
-        for a, r in zip(ours, ref): assert torch.equal(a, r), float((a - r).abs().max())
+        ref = [fused.infer(tokens, ctx, head) for head in G.INFER_HEADS]
+        assert len(calls) == len(G.INFER_HEADS)
+        flat = lambda outs: [t for o in outs for t in (o if isinstance(o, tuple) else (o,))]
+        for a, r in zip(flat(ours), flat(ref)): assert torch.equal(a, r), float((a - r).abs().max())
+        logits = ours[G.INFER_HEADS.index("logits")]
+        assert bool((logits[..., 2, 12:] == -1e9).all()) and bool((logits[..., 2, :12] > -1e9).all())   # stream 2 has 12 codes
     args = G._TRUNKS[fused]
     with pytest.raises(RuntimeError, match="must add up to w"):
         orig(tokens, fused.tok_emb.weight, fused.offsets, G._pe(x.shape[2], cfg.dim, "cpu", torch.float32), fused.stream_emb, ctx.audio,
@@ -401,6 +405,42 @@ def test_pick_codes_gathers_the_masked_rows_only_where_that_is_exact(exact, cond
     ours = [sample(model, 12, seed=s, **kw) for s in range(2)]
     assert rows == [16 if exact else 0] * 10
     assert [torch.equal(a, b) for a, b in zip(ours, ref)] == [True, True]
+
+
+@needs_kernels
+@pytest.mark.parametrize("n, guidance, known, skipped", [
+    (20, 6.0, 0, 36),    # step 2 of 2: floor(20 cos(pi/4)) = 14 masked a stream, 28 of 40 guided rows made: 3 x 12 left out
+    (10, 6.0, 0, 12),    # 7 masked, 14 rows padded to 16 of 20: 3 x 4
+    (20, 0.0, 0, 12),    # unguided: 14 masked padded to 16 of 20 rows: 3 x 4
+    (10, 0.0, 0, 0),     # a stream of 10 rows is under 16: all rows made
+    (20, 6.0, 5, 54),    # 5 tokens of the body kept: 15 then 10 masked there, 40 - 30 + 40 - 20, and 12 + 12 in the hands
+])
+def test_sample_counts_the_head_rows_its_step_kernel_leaves_out(n, guidance, known, skipped, monkeypatch):
+    "`stats['head_rows_skipped']`: the rows of the logits head `dms::pick_codes` does not multiply, counted by hand for two steps."
+    torch.manual_seed(0); model = MotionGenerator(GeneratorConfig.tiny(text_dim=8, audio_dim=4)).eval()
+    text = torch.randn(1, 5, 8)
+    km = torch.zeros(1, n, 3, dtype=torch.bool); km[0, :known, 0] = True
+    kn = torch.zeros(1, n, 3, dtype=torch.long)
+    for exact in (True, False):
+        monkeypatch.setattr(S, "head_rows_exact", lambda net, m=16: exact)
+        st = {}
+        sample(model, n, text=text, steps=2, guidance=guidance, kernels="fused", known=kn, known_mask=km, stats=st)
+        assert (st["evals"], st.get("head_rows_skipped", 0)) == (3, skipped if exact else 0)
+    st = {}
+    sample(model, n, text=text, steps=2, guidance=guidance, kernels="aten", stats=st)   # torch's steps make every row
+    assert "head_rows_skipped" not in st
+
+
+@needs_kernels
+def test_sampling_benchmark_takes_the_skipped_head_rows_off_its_flops(monkeypatch):
+    "The benchmark's FLOPs of a fused sample are the eager count less 2 d c a skipped row; torch's steps skip none."
+    from dms import bench
+    monkeypatch.setattr(S, "head_rows_exact", lambda net, m=16: True)
+    fused = bench.bench_sampling("tiny", seconds=2, steps=4, repeats=1, ar=False, kernels="fused")
+    aten = bench.bench_sampling("tiny", seconds=2, steps=4, repeats=1, ar=False, kernels="aten")
+    assert aten["head_gflop_skipped"] == 0 and fused["head_gflop_skipped"] > 0
+    assert abs(fused["mlm_gflop"] + fused["head_gflop_skipped"] - aten["mlm_gflop"]) < 2e-4   # the same eager count
+    assert fused["mlm_gflop"] < aten["mlm_gflop"]
 
 
 @needs_kernels
