@@ -639,7 +639,8 @@ def infer(self: MotionGenerator, tokens, ctx: Context, head: str = "both", trunk
         critic = (self.critic_w, self.critic_b) if head == "critic" else (None, None)   # the critic's head in the op too
         out = torch.ops.dms.trunk_(tokens, self.tok_emb.weight, self.offsets, pe, self.stream_emb, ctx.audio, *fused[:4], kv, film,
                                    key_mask, *fused[4:], self.norm.weight, self.norm.bias, self.norm.eps, *critic)
-        return out if head == "critic" else _heads(self, out, head, not bool(self.code_valid.all()))   # the logits head as infer_trunk's
+        if head in ("critic", "features"): return out                                       # the sampler's passes: nothing after
+        return _heads(self, out, head, not bool(self.code_valid.all()))                      # the logits head as after infer_trunk
     return (trunk or infer_trunk)(self, tokens, ctx.kv, ctx.audio, self.film_terms(ctx), pe, key_mask, head,
                                    not bool(self.code_valid.all()))
 
