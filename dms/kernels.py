@@ -373,10 +373,12 @@ TORCH_LIBRARY_FRAGMENT(dms, lib) {
 # The third source: `torch.ops.dms.block_(x, w, ...)`, one generator block in place.
 BLOCK_SRC = r"""// One block of dms's generator in eval mode, in place on x (b, k, n, d): attention across the k parts of each time
 // step, along the n steps of each part, to the text; FiLM; the feed-forward; each pre-norm and residual. Products by
-// torch (at::mm and at::addmm, or oneDNN's op on weights packed for it), attention by dms's kernel, layer norms, GELU
-// and sums by loops over torch's vector routines. With two or more threads and as many samples, whole samples run side
-// by side, one per thread.
+// torch's BLAS (the call at::mm and at::addmm make, or oneDNN's op on weights packed for it), attention by dms's
+// kernel, layer norms, GELU and sums by loops over torch's vector routines. With two or more threads and as many
+// samples, whole samples run side by side, one per thread; one sample on torch's products runs its time steps split
+// across the threads.
 #include <ATen/ATen.h>
+#include <ATen/Config.h>
 #include <ATen/Parallel.h>
 #include <ATen/cpu/vec/functional.h>
 #include <ATen/cpu/vec/vec.h>
@@ -384,6 +386,9 @@ BLOCK_SRC = r"""// One block of dms's generator in eval mode, in place on x (b, 
 #include <ATen/native/cpu/moments_utils.h>
 #include <ATen/core/dispatch/Dispatcher.h>
 #include <torch/library.h>
+#include <array>
+#include <cstdint>
+#include <cstring>
 
 at::Tensor attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, const c10::optional<at::Tensor>& mask,
                      double scale);   // attention.cpp
@@ -398,21 +403,93 @@ at::Tensor packed_linear(const at::Tensor& x, const at::Tensor& packed, const at
   return stack[0].toTensor();
 }
 
+#if AT_MKL_ENABLED()
+extern "C" void sgemm_(const char* transa, const char* transb, const int* m, const int* n, const int* k, const float* alpha, const float* a,
+                       const int* lda, const float* b, const int* ldb, const float* beta, float* c, const int* ldc);   // MKL, in torch's library
+#endif
+
 namespace {
 using Vec = at::vec::Vectorized<float>;
 using Opt = c10::optional<at::Tensor>;
 
-// Y[to(r)] = layer_norm(X[r]) for the rows r of X (rows, d): torch's moments, then x * rstd - mean * rstd, times gamma, plus beta.
+// x W^T (+ bias) for x (rows, k) and W (n, k), both contiguous: at::mm (at::addmm) on this build, without their dispatch.
+// On MKL builds it makes their BLAS call: sgemm on W transposed and x, the output column-major (n, rows), filled with the
+// bias rows first and kept (beta 1) where there is a bias; so the numbers are theirs. 1.05-1.15x at tiny's shapes.
+at::Tensor mm_t(const at::Tensor& x, const at::Tensor& w, const at::Tensor* bias) {
+#if AT_MKL_ENABLED()
+  const int64_t R = x.size(0), k = x.size(1), n = w.size(0);
+  if (x.is_contiguous() && R > 0 && R * std::max(k, n) < INT32_MAX) {
+    auto y = at::empty({R, n}, x.options());
+    float* Y = y.data_ptr<float>();
+    if (bias) for (int64_t r = 0; r < R; ++r) std::memcpy(Y + r * n, bias->data_ptr<float>(), n * sizeof(float));
+    const int m_ = (int)n, n_ = (int)R, k_ = (int)k;
+    const float alpha = 1.f, beta = bias ? 1.f : 0.f;
+    const char ta = 'T', tb = 'N';
+    sgemm_(&ta, &tb, &m_, &n_, &k_, &alpha, w.data_ptr<float>(), &k_, x.data_ptr<float>(), &k_, &beta, Y, &m_);
+    return y;
+  }
+#endif
+  return bias ? at::addmm(*bias, x, w.t()) : at::mm(x, w.t());
+}
+
+// The mean and variance of 16 rows of d = 16 j floats (1 <= j <= 16) at once, as at::native::RowwiseMoments gives them
+// for each row: its sums per vector lane by the same calls, then the sixteen lanes' sums combined, which RowwiseMoments
+// does one row and one lane at a time with a division each, here one lane at a time for all 16 rows (lane i of the rows
+// gathered into one vector), with the same operations in the same order, and the same divisions made once.
+typedef float v16 __attribute__((vector_size(64)));
+void moments16(const float* const* x, int64_t d, float* mean, float* var) {
+  using namespace at::native;
+  const int64_t n = d / Vec::size();
+  static const std::array<Vec, kChunkSize> c_vecs = ([]() {
+    std::array<Vec, kChunkSize> c;
+    for (int64_t i = 0; i < kChunkSize; ++i) c[i] = Vec(1.f / static_cast<float>(i + 1));
+    return c;
+  })();
+  float m1s[16][16], m2s[16][16];   // [row][lane]
+  for (int r = 0; r < 16; ++r) {
+    int64_t m0 = 0;
+    Vec m1(0.f), m2(0.f);
+    UpdateMomentsVec(n, x[r], c_vecs, m0, m1, m2);
+    m1.store(m1s[r]); m2.store(m2s[r]);
+  }
+  int64_t m0 = 0;
+  v16 m1 = {}, m2 = {};
+  for (int i = 0; i < 16; ++i) {
+    v16 a1, a2;
+    for (int r = 0; r < 16; ++r) { a1[r] = m1s[r][i]; a2[r] = m2s[r][i]; }
+    const int64_t nn = m0 + n;
+    const float c = static_cast<float>(n) / static_cast<float>(nn), f0 = static_cast<float>(m0);
+    const v16 delta = a1 - m1;
+    m1 += c * delta;
+    m2 += a2 + delta * delta * c * f0;
+    m0 = nn;
+  }
+  const v16 v = m2 / static_cast<float>(d);
+  for (int r = 0; r < 16; ++r) { mean[r] = m1[r]; var[r] = v[r]; }
+}
+
+// Y[to(r)] = layer_norm(X[r]) for the rows r of X (rows, d): torch's moments (16 rows at a time where d is a multiple of
+// 16 up to 256), then x * rstd - mean * rstd, times gamma, plus beta.
 template <typename To>
-void layer_norm_rows(const float* X, float* Y, const float* g, const float* bt, int64_t rows, int64_t d, float eps, To to) {
-  at::parallel_for(0, rows, std::max<int64_t>(1, 4096 / d), [&](int64_t r0, int64_t r1) {   // a few thousand numbers a task
-    for (int64_t r = r0; r < r1; ++r) {
+void layer_norm_rows(const float* X, float* Y, const float* g, const float* bt, int64_t rows, int64_t d, float eps, To to, bool group = true) {
+  const bool grouped = group && Vec::size() == 16 && d % 16 == 0 && d <= 16 * at::native::kChunkSize;
+  at::parallel_for(0, rows, std::max<int64_t>(16, 4096 / d), [&](int64_t r0, int64_t r1) {   // a few thousand numbers a task
+    float mean[16], var[16];
+    const float* xs[16];
+    auto finish = [&](int64_t r, float mu, float s2) {
       const float* x = X + r * d;
-      auto [mean, var] = at::native::RowwiseMoments(x, d);
-      const float scale = 1.f / std::sqrt(std::max(var, 0.f) + eps), shift = -scale * mean;
+      const float scale = 1.f / std::sqrt(std::max(s2, 0.f) + eps), shift = -scale * mu;
       at::vec::map3<float>([scale, shift](Vec xv, Vec gv, Vec bv) { return (xv * Vec(scale) + Vec(shift)) * gv + bv; },
                            Y + to(r) * d, x, g, bt, d);
-    }
+    };
+    int64_t r = r0;
+    if (grouped)
+      for (; r + 16 <= r1; r += 16) {
+        for (int u = 0; u < 16; ++u) xs[u] = X + (r + u) * d;
+        moments16(xs, d, mean, var);
+        for (int u = 0; u < 16; ++u) finish(r + u, mean[u], var[u]);
+      }
+    for (; r < r1; ++r) { auto [mu, s2] = at::native::RowwiseMoments(X + r * d, d); finish(r, mu, s2); }
   });
 }
 
@@ -453,7 +530,7 @@ void block_all(at::Tensor x, const std::vector<at::Tensor>& w, const std::vector
   size_t j = 0;   // the products in order, each by oneDNN where pk holds its packed weight
   auto linear = [&](const at::Tensor& in, const at::Tensor& weight, const at::Tensor* bias, bool gelu) {
     if (!pk.empty()) return packed_linear(in, pk[j++], bias ? *bias : at::Tensor(), gelu);
-    auto y = bias ? at::addmm(*bias, in, weight.t()) : at::mm(in, weight.t());
+    auto y = mm_t(in, weight, bias);
     if (gelu) gelu_(y.data_ptr<float>(), y.numel());
     return y;
   };
@@ -489,6 +566,83 @@ void block_all(at::Tensor x, const std::vector<at::Tensor>& w, const std::vector
   }
 }
 
+// One sample's block over P ranges of its time steps, one range per task (a thread each where there are P): every step
+// but the attention along time reads and writes only its range's rows (all parts of those time steps), so the ranges
+// meet once, where that attention's queries read every time step's keys and values: two parallel regions, the first up
+// to those keys and values, the second from the attention on. Each range's products are one product of its rows (K m
+// of them, m time steps), made by the task's own thread; every row gets the numbers block_all gives it.
+void block_split(at::Tensor x, const std::vector<at::Tensor>& w, const std::vector<at::Tensor>& pk, const at::Tensor& ck, const at::Tensor& cv,
+                 const Opt& cm, const Opt& key_mask, const Opt& film_scale, const Opt& film_shift, int64_t H, float eps, int64_t P) {
+  const int64_t K = x.size(1), n = x.size(2), d = x.size(3), E = d / H;
+  const double scale = 1.0 / std::sqrt((double)E);
+  const bool across = w.size() == 21;
+  const size_t o = across ? 5 : 0, po = across ? 2 : 0;   // where the weights (and packed weights) along time start
+  float* X = x.data_ptr<float>();
+  auto qkv_t = at::empty({K, n, 3 * d}, x.options());      // the keys and values along time, every range's rows
+  float* Qt = qkv_t.data_ptr<float>();
+  const bool inference = c10::InferenceMode::is_enabled();   // the threads take the caller's mode
+  auto linear = [&](const at::Tensor& in, size_t wi, int bi, size_t pi, bool gelu) {   // w[wi] (bias w[bi] unless bi < 0)
+    const at::Tensor* bias = bi < 0 ? nullptr : &w[bi];
+    if (!pk.empty()) return packed_linear(in, pk[pi], bias ? *bias : at::Tensor(), gelu);
+    auto y = mm_t(in, w[wi], bias);
+    if (gelu) gelu_(y.data_ptr<float>(), y.numel());
+    return y;
+  };
+  // the range's rows of X, part by part, normed into h (K m, d) in (k, t) order, or (t, k) order where by_step
+  auto norm = [&](size_t gi, int64_t n0, int64_t m, at::Tensor& h, bool by_step) {
+    const float *g = w[gi].data_ptr<float>(), *bt = w[gi + 1].data_ptr<float>();
+    for (int64_t k = 0; k < K; ++k)
+      layer_norm_rows(X + (k * n + n0) * d, h.data_ptr<float>(), g, bt, m, d, eps,
+                      [=](int64_t r) { return by_step ? r * K + k : k * m + r; });
+  };
+  auto add = [&](const at::Tensor& out, int64_t n0, int64_t m, bool by_step) {   // X's range rows += out's, in norm's order
+    for (int64_t k = 0; k < K; ++k)
+      add_rows(X + (k * n + n0) * d, out.data_ptr<float>(), m, d, [=](int64_t r) { return by_step ? r * K + k : k * m + r; });
+  };
+  auto each_range = [&](auto&& step) {   // step(n0, m, h) for every range (h: room for its rows), side by side, in the caller's mode
+    at::parallel_for(0, P, 1, [&](int64_t p0, int64_t p1) {
+      c10::InferenceMode guard(inference);
+      for (int64_t p = p0; p < p1; ++p) {
+        const int64_t n0 = p * n / P, m = (p + 1) * n / P - n0;
+        auto h = at::empty({K * m, d}, x.options());
+        step(n0, m, h);
+      }
+    });
+  };
+  each_range([&](int64_t n0, int64_t m, at::Tensor& h) {
+    if (across) {   // across the parts: rows in (t, k) order
+      norm(0, n0, m, h, true);
+      auto qkv = linear(h, 2, -1, 0, false).view({m, K, 3, H, E}).permute({2, 0, 3, 1, 4});
+      add(linear(attention(qkv[0], qkv[1], qkv[2], c10::nullopt, scale).view({K * m, d}), 3, 4, 1, false), n0, m, true);
+    }
+    norm(o, n0, m, h, false);   // along time: the range's queries, keys and values into qkv_t
+    auto qkv = linear(h, o + 2, -1, po, false);
+    for (int64_t k = 0; k < K; ++k)
+      std::memcpy(Qt + (k * n + n0) * 3 * d, qkv.data_ptr<float>() + k * m * 3 * d, sizeof(float) * m * 3 * d);
+  });
+  const Opt fs = film_scale.has_value() && film_scale->defined() ? film_scale : Opt();
+  each_range([&](int64_t n0, int64_t m, at::Tensor& h) {
+    {   // along time: the range's queries against every time step
+      auto all = qkv_t.view({K, n, 3, H, E}).permute({2, 0, 3, 1, 4});   // (3, K, H, n, E)
+      auto q = all[0].narrow(2, n0, m);
+      add(linear(attention(q, all[1], all[2], key_mask, scale).view({K * m, d}), o + 3, o + 4, po + 1, false), n0, m, false);
+    }
+    {   // to the text
+      norm(o + 5, n0, m, h, false);
+      auto q = linear(h, o + 7, -1, po + 2, false).view({K, m, H, E}).transpose(1, 2);
+      add(linear(attention(q, ck, cv, cm, scale).view({K * m, d}), o + 8, o + 9, po + 3, false), n0, m, false);
+    }
+    if (fs.has_value()) {   // FiLM on the range's time steps
+      auto own = [&](const at::Tensor& t) { return t.dim() == 4 && t.size(2) == n ? t.narrow(2, n0, m) : t; };
+      x.narrow(2, n0, m).mul_(own(*film_scale)).add_(own(*film_shift));
+    }
+    {   // the feed-forward
+      norm(o + 10, n0, m, h, false);
+      add(linear(linear(h, o + 12, o + 13, po + 4, true), o + 14, o + 15, po + 5, false), n0, m, false);
+    }
+  });
+}
+
 Opt rows_of(const Opt& t, int64_t i, int64_t per) {   // sample i's rows of a tensor batched by (b k) or by b (or by 1: all)
   if (!t.has_value() || !t->defined() || t->size(0) == 1) return t;
   return t->narrow(0, i * per, per);
@@ -512,6 +666,13 @@ at::Tensor block_(at::Tensor x, std::vector<at::Tensor> w, std::vector<at::Tenso
   TORCH_CHECK(heads > 0 && x.size(3) % heads == 0, "dms::block_: heads (", heads, ") must divide the width ", x.size(3));
   const int64_t b = x.size(0), K = x.size(1), T = at::get_num_threads();
   const float e = (float)eps;
+  // one sample on torch's products (a model under 128 wide): its time steps split across the threads, in ranges of 16 or
+  // more (so the attention takes the same paths); oneDNN's products split their own rows well, and ran 2 % slower so
+  const int64_t P = std::min<int64_t>(T, x.size(2) / 16);
+  if (b == 1 && P >= 2 && packed.empty() && !at::in_parallel_region()) {
+    block_split(x, w, packed, ck, cv, cm, key_mask, film_scale, film_shift, heads, e, P);
+    return x;
+  }
   if (b < 2 || T < 2 || at::in_parallel_region() || (b % T != 0 && b < 4 * T)) {
     block_all(x, w, packed, ck, cv, cm, key_mask, film_scale, film_shift, heads, e);
     return x;
@@ -558,7 +719,37 @@ at::Tensor trunk_(const at::Tensor& tokens, const at::Tensor& emb, const at::Ten
   return at::einsum("bknd,kd->bnk", {h, *critic_w}) + *critic_b;
 }
 
+// The block's layer norm as an op, for its check: y = layer_norm(x) over the last axis of a (rows, d) float32 tensor, the
+// moments of 16 rows at a time where grouped (as block_ takes them), else row by row by RowwiseMoments.
+at::Tensor layer_norm_(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, double eps, bool grouped) {
+  TORCH_CHECK(x.dim() == 2 && x.is_contiguous() && x.scalar_type() == at::kFloat && x.device().is_cpu(),
+              "dms::layer_norm_: x must be a contiguous (rows, d) float32 CPU tensor, got ", x.sizes(), " ", x.scalar_type());
+  const int64_t d = x.size(1);
+  for (const auto* t : {&weight, &bias})
+    TORCH_CHECK(t->dim() == 1 && t->size(0) == d && t->is_contiguous() && t->scalar_type() == at::kFloat,
+                "dms::layer_norm_: weight and bias must be contiguous float32 (", d, ",), got ", t->sizes(), " ", t->scalar_type());
+  auto y = at::empty_like(x);
+  layer_norm_rows(x.data_ptr<float>(), y.data_ptr<float>(), weight.data_ptr<float>(), bias.data_ptr<float>(), x.size(0), d, (float)eps, Same(),
+                  grouped);
+  return y;
+}
+
+// The block's products as an op, for their check: x W^T (+ bias) for a contiguous (rows, k) x and (n, k) W, float32.
+at::Tensor linear_(const at::Tensor& x, const at::Tensor& weight, const c10::optional<at::Tensor>& bias) {
+  TORCH_CHECK(x.dim() == 2 && weight.dim() == 2 && x.size(1) == weight.size(1) && x.is_contiguous() && weight.is_contiguous() &&
+              x.scalar_type() == at::kFloat && weight.scalar_type() == at::kFloat && x.device().is_cpu(),
+              "dms::linear_: x (rows, k) and weight (n, k) must be contiguous float32 CPU tensors, got ", x.sizes(), " and ", weight.sizes());
+  const bool biased = bias.has_value() && bias->defined();
+  TORCH_CHECK(!biased || (bias->dim() == 1 && bias->size(0) == weight.size(0) && bias->is_contiguous() && bias->scalar_type() == at::kFloat),
+              "dms::linear_: bias must be contiguous float32 (", weight.size(0), ",)");
+  return mm_t(x, weight, biased ? &*bias : nullptr);
+}
+
 TORCH_LIBRARY_FRAGMENT(dms, lib) {
+  lib.def("layer_norm_(Tensor x, Tensor weight, Tensor bias, float eps, bool grouped) -> Tensor");
+  lib.impl("layer_norm_", layer_norm_);
+  lib.def("linear_(Tensor x, Tensor weight, Tensor? bias) -> Tensor");
+  lib.impl("linear_", linear_);
   lib.def("block_(Tensor(a!) x, Tensor[] w, Tensor[] packed, Tensor ck, Tensor cv, Tensor? cm, Tensor? key_mask, Tensor? film_scale, "
           "Tensor? film_shift, int heads, float eps) -> Tensor(a!)");
   lib.impl("block_", block_);

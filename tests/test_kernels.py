@@ -282,6 +282,70 @@ def test_trunk_op_is_the_python_pass_bit_for_bit(spatial, packed, b, padded, mon
              fused.norm.weight, fused.norm.bias, 1e-5, None, None)
 
 
+@needs_kernels
+@pytest.mark.parametrize("spatial,n,padded", [(True, 40, False), (True, 75, True), (False, 48, False), (True, 31, False)])
+def test_one_sample_split_across_threads_is_the_whole_pass_bit_for_bit(spatial, n, padded):
+    """One sample on torch's products (a model under 128 wide) runs each block with its time steps split across the threads
+    (ranges of 16 steps or more: 2 for 32-47 steps, 3 for 48 or more on 3 threads); every head's numbers equal those of the
+    block in one range on one thread, with FiLM and padding; 31 steps (no split) agrees too."""
+    cfg = GeneratorConfig.tiny(codebook_sizes=(16, 16, 12), text_dim=8, audio_dim=4, film_every=2, spatial=spatial)
+    torch.manual_seed(0)
+    model = MotionGenerator(cfg).eval()
+    with torch.no_grad():
+        for blk in model.blocks:
+            if blk.film is not None: blk.film.weight.normal_(0, 0.1); blk.film.bias.normal_(0, 0.1)
+    fused = fuse_attention(model)
+    assert S.product_kernels("fused", fused) == "aten"                              # torch's products: the split applies
+    g = torch.Generator().manual_seed(n)
+    text, tmask, audio = torch.randn(1, 5, 8, generator=g), torch.rand(1, 5, generator=g) > 0.3, torch.randn(1, 4 * n, 4, generator=g)
+    tokens = torch.randint(0, 16, (1, n, 3), generator=g)
+    tokens[torch.rand(tokens.shape, generator=g) < 0.4] = cfg.mask_id
+    if padded: tokens[:, -7:] = cfg.pad_id
+    threads, outs = torch.get_num_threads(), {}
+    with torch.inference_mode():
+        ctx = fused.condition(n, 1, text, tmask, audio)
+        for t in (1, 2, 3):
+            torch.set_num_threads(t)
+            try: outs[t] = [fused.infer(tokens, ctx, head) for head in G.INFER_HEADS]
+            finally: torch.set_num_threads(threads)
+    flat = lambda o: [t for x in o for t in (x if isinstance(x, tuple) else (x,))]
+    for t in (2, 3):
+        for a, r in zip(flat(outs[t]), flat(outs[1])): assert torch.equal(a, r), (t, float((a - r).abs().max()))
+
+
+@needs_kernels
+def test_layer_norm_op_takes_16_rows_at_once_with_rowwise_moments_numbers():
+    "dms::layer_norm_ grouped (16 rows' moments at once, as block_ takes them) gives row-by-row RowwiseMoments' numbers exactly, near F.layer_norm."
+    g = torch.Generator().manual_seed(0)
+    for d in (16, 48, 64, 256, 40, 272):                                           # 40 and 272: row by row only
+        for rows in (1, 15, 16, 17, 225):
+            for scale, shift in ((1e-3, 0.0), (1.0, 5.0), (1e3, -1e3)):
+                x = torch.randn(rows, d, generator=g) * scale + shift
+                w, b = torch.randn(d, generator=g), torch.randn(d, generator=g)
+                ours, rowwise = torch.ops.dms.layer_norm_(x, w, b, 1e-5, True), torch.ops.dms.layer_norm_(x, w, b, 1e-5, False)
+                assert torch.equal(ours, rowwise), (d, rows, scale, float((ours - rowwise).abs().max()))
+                assert torch.allclose(ours, F.layer_norm(x, (d,), w, b, 1e-5), atol=1e-4, rtol=1e-4)
+    with pytest.raises(RuntimeError, match=r"\(rows, d\)"): torch.ops.dms.layer_norm_(torch.randn(2, 3, 4), torch.ones(4), torch.ones(4), 1e-5, True)
+    with pytest.raises(RuntimeError, match="weight and bias"): torch.ops.dms.layer_norm_(torch.randn(2, 4), torch.ones(5), torch.ones(4), 1e-5, True)
+
+
+@needs_kernels
+@pytest.mark.parametrize("threads", [1, 2])
+def test_linear_op_gives_torchs_products_exactly(threads):
+    "dms::linear_ (block_'s products: torch's BLAS call without its dispatch) equals torch.mm and torch.addmm bit for bit, with and without bias."
+    g, old = torch.Generator().manual_seed(0), torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        for rows in (1, 5, 16, 113, 225, 450):
+            for k, n in ((64, 192), (64, 64), (128, 64), (64, 512)):
+                x, w, b = torch.randn(rows, k, generator=g), torch.randn(n, k, generator=g), torch.randn(n, generator=g)
+                assert torch.equal(torch.ops.dms.linear_(x, w, None), torch.mm(x, w.t()))
+                assert torch.equal(torch.ops.dms.linear_(x, w, b), torch.addmm(b, x, w.t()))
+    finally: torch.set_num_threads(old)
+    with pytest.raises(RuntimeError, match="contiguous float32"): torch.ops.dms.linear_(torch.randn(4, 3), torch.randn(5, 4), None)
+    with pytest.raises(RuntimeError, match="bias must be"): torch.ops.dms.linear_(torch.randn(4, 3), torch.randn(5, 3), torch.randn(4))
+
+
 def _torch_step(net, h, x, scale, temperature, gen, valid):
     "The sampler's steps 1-2 after the trunk by torch's calls alone: head, code mask, guidance, Gumbel-max codes where x is masked."
     lg = G.head_logits(net, h)
