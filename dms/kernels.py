@@ -570,21 +570,20 @@ void block_all(at::Tensor x, const std::vector<at::Tensor>& w, const std::vector
 // but the attention along time reads and writes only its range's rows (all parts of those time steps), so the ranges
 // meet once, where that attention's queries read every time step's keys and values: two parallel regions, the first up
 // to those keys and values, the second from the attention on. Each range's products are one product of its rows (K m
-// of them, m time steps), made by the task's own thread; every row gets the numbers block_all gives it.
-void block_split(at::Tensor x, const std::vector<at::Tensor>& w, const std::vector<at::Tensor>& pk, const at::Tensor& ck, const at::Tensor& cv,
+// of them, m time steps), made by the task's own thread by torch's BLAS (block_ keeps oneDNN's packed products on the
+// whole block); every row gets the numbers block_all gives it.
+void block_split(at::Tensor x, const std::vector<at::Tensor>& w, const at::Tensor& ck, const at::Tensor& cv,
                  const Opt& cm, const Opt& key_mask, const Opt& film_scale, const Opt& film_shift, int64_t H, float eps, int64_t P) {
   const int64_t K = x.size(1), n = x.size(2), d = x.size(3), E = d / H;
   const double scale = 1.0 / std::sqrt((double)E);
   const bool across = w.size() == 21;
-  const size_t o = across ? 5 : 0, po = across ? 2 : 0;   // where the weights (and packed weights) along time start
+  const size_t o = across ? 5 : 0;   // where the weights along time start
   float* X = x.data_ptr<float>();
   auto qkv_t = at::empty({K, n, 3 * d}, x.options());      // the keys and values along time, every range's rows
   float* Qt = qkv_t.data_ptr<float>();
   const bool inference = c10::InferenceMode::is_enabled();   // the threads take the caller's mode
-  auto linear = [&](const at::Tensor& in, size_t wi, int bi, size_t pi, bool gelu) {   // w[wi] (bias w[bi] unless bi < 0)
-    const at::Tensor* bias = bi < 0 ? nullptr : &w[bi];
-    if (!pk.empty()) return packed_linear(in, pk[pi], bias ? *bias : at::Tensor(), gelu);
-    auto y = mm_t(in, w[wi], bias);
+  auto linear = [&](const at::Tensor& in, size_t wi, int bi, bool gelu) {   // w[wi] (bias w[bi] unless bi < 0)
+    auto y = mm_t(in, w[wi], bi < 0 ? nullptr : &w[bi]);
     if (gelu) gelu_(y.data_ptr<float>(), y.numel());
     return y;
   };
@@ -612,11 +611,11 @@ void block_split(at::Tensor x, const std::vector<at::Tensor>& w, const std::vect
   each_range([&](int64_t n0, int64_t m, at::Tensor& h) {
     if (across) {   // across the parts: rows in (t, k) order
       norm(0, n0, m, h, true);
-      auto qkv = linear(h, 2, -1, 0, false).view({m, K, 3, H, E}).permute({2, 0, 3, 1, 4});
-      add(linear(attention(qkv[0], qkv[1], qkv[2], c10::nullopt, scale).view({K * m, d}), 3, 4, 1, false), n0, m, true);
+      auto qkv = linear(h, 2, -1, false).view({m, K, 3, H, E}).permute({2, 0, 3, 1, 4});
+      add(linear(attention(qkv[0], qkv[1], qkv[2], c10::nullopt, scale).view({K * m, d}), 3, 4, false), n0, m, true);
     }
     norm(o, n0, m, h, false);   // along time: the range's queries, keys and values into qkv_t
-    auto qkv = linear(h, o + 2, -1, po, false);
+    auto qkv = linear(h, o + 2, -1, false);
     for (int64_t k = 0; k < K; ++k)
       std::memcpy(Qt + (k * n + n0) * 3 * d, qkv.data_ptr<float>() + k * m * 3 * d, sizeof(float) * m * 3 * d);
   });
@@ -625,12 +624,12 @@ void block_split(at::Tensor x, const std::vector<at::Tensor>& w, const std::vect
     {   // along time: the range's queries against every time step
       auto all = qkv_t.view({K, n, 3, H, E}).permute({2, 0, 3, 1, 4});   // (3, K, H, n, E)
       auto q = all[0].narrow(2, n0, m);
-      add(linear(attention(q, all[1], all[2], key_mask, scale).view({K * m, d}), o + 3, o + 4, po + 1, false), n0, m, false);
+      add(linear(attention(q, all[1], all[2], key_mask, scale).view({K * m, d}), o + 3, o + 4, false), n0, m, false);
     }
     {   // to the text
       norm(o + 5, n0, m, h, false);
-      auto q = linear(h, o + 7, -1, po + 2, false).view({K, m, H, E}).transpose(1, 2);
-      add(linear(attention(q, ck, cv, cm, scale).view({K * m, d}), o + 8, o + 9, po + 3, false), n0, m, false);
+      auto q = linear(h, o + 7, -1, false).view({K, m, H, E}).transpose(1, 2);
+      add(linear(attention(q, ck, cv, cm, scale).view({K * m, d}), o + 8, o + 9, false), n0, m, false);
     }
     if (fs.has_value()) {   // FiLM on the range's time steps
       auto own = [&](const at::Tensor& t) { return t.dim() == 4 && t.size(2) == n ? t.narrow(2, n0, m) : t; };
@@ -638,7 +637,7 @@ void block_split(at::Tensor x, const std::vector<at::Tensor>& w, const std::vect
     }
     {   // the feed-forward
       norm(o + 10, n0, m, h, false);
-      add(linear(linear(h, o + 12, o + 13, po + 4, true), o + 14, o + 15, po + 5, false), n0, m, false);
+      add(linear(linear(h, o + 12, o + 13, true), o + 14, o + 15, false), n0, m, false);
     }
   });
 }
@@ -670,7 +669,7 @@ at::Tensor block_(at::Tensor x, std::vector<at::Tensor> w, std::vector<at::Tenso
   // more (so the attention takes the same paths); oneDNN's products split their own rows well, and ran 2 % slower so
   const int64_t P = std::min<int64_t>(T, x.size(2) / 16);
   if (b == 1 && P >= 2 && packed.empty() && !at::in_parallel_region()) {
-    block_split(x, w, packed, ck, cv, cm, key_mask, film_scale, film_shift, heads, e, P);
+    block_split(x, w, ck, cv, cm, key_mask, film_scale, film_shift, heads, e, P);
     return x;
   }
   if (b < 2 || T < 2 || at::in_parallel_region() || (b % T != 0 && b < 4 * T)) {
